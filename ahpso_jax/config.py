@@ -1,0 +1,175 @@
+"""Configuration: a typed schema, per-env defaults in YAML, `key=value` overrides.
+
+Resolution order: the schema's defaults < `configs/<env>.yaml` < command-line
+overrides. OmegaConf checks keys and types; `validate` checks values. Every
+problem is raised as `ConfigError` with one line that names the key and what
+is valid, which the CLI prints before exiting with status 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import List, Optional
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from ahpso_jax.envs import ENV_NAMES
+
+ALGOS = ("ppo",)
+
+
+class ConfigError(ValueError):
+    """A bad configuration key or value; the message is one line for the user."""
+
+
+@dataclass
+class PPOConfig:
+    num_envs: int = 4
+    num_steps: int = 128
+    update_epochs: int = 4
+    num_minibatches: int = 4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2  # epsilon of eq 4 (the paper's 0.2)
+    ent_coef: float = 0.01  # c2 of eq 5
+    vf_coef: float = 0.5  # c1 of eq 5
+    max_grad_norm: float = 0.5
+    lr: float = 2.5e-4
+    anneal_lr: bool = True
+
+
+@dataclass
+class NetworkConfig:
+    actor_hidden: List[int] = field(default_factory=lambda: [64])  # the paper: one hidden layer
+    critic_hidden: List[int] = field(default_factory=lambda: [64])
+    init_log_std: float = 0.0  # continuous actions only, in log env units
+
+
+@dataclass
+class Config:
+    env: str = "cartpole"
+    algo: str = "ppo"
+    seed: int = 0
+    num_seeds: int = 1
+    total_timesteps: int = 500_000  # env steps of the learner's own rollouts, per seed
+    max_episode_steps: Optional[int] = None  # None: the env's default (500)
+    eval_episodes: int = 10  # deterministic episodes for summary.json's final_return
+    run_dir: Optional[str] = None  # None: runs/<env>-<algo>-<time>
+    progress: bool = True
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+
+
+def _env_defaults(env: str) -> DictConfig:
+    path = resources.files("ahpso_jax").joinpath("configs", f"{env}.yaml")
+    return OmegaConf.create(path.read_text()) if path.is_file() else OmegaConf.create({})
+
+
+def describe() -> str:
+    """The keys and their defaults, one per line, for `--help`."""
+    flat = OmegaConf.to_container(OmegaConf.structured(Config))
+    lines = []
+
+    def walk(d, prefix):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+            else:
+                lines.append(f"  {prefix}{k}={v}")
+
+    walk(flat, "")
+    return "\n".join(lines)
+
+
+def _check_keys(keys: list[str]) -> None:
+    """Unknown keys fail with the valid keys at that level."""
+    schema = OmegaConf.to_container(OmegaConf.structured(Config))
+    for dotted in keys:
+        node, path = schema, []
+        for part in dotted.split("."):
+            if not isinstance(node, dict) or part not in node:
+                where = ".".join(path)
+                valid = ", ".join(sorted(node)) if isinstance(node, dict) else "(none)"
+                raise ConfigError(f"unknown key {dotted!r}" + (f" under {where!r}" if where else "")
+                                  + f"; valid: {valid}")
+            node, path = node[part], path + [part]
+        if isinstance(node, dict):
+            raise ConfigError(f"key {dotted!r} is a group; set one of its keys: "
+                              + ", ".join(f"{dotted}.{k}" for k in sorted(node)))
+
+
+def _one_line(err: OmegaConfBaseException) -> str:
+    msg = str(err).splitlines()[0].strip()
+    key = getattr(err, "full_key", None)
+    return f"{key}: {msg}" if key and key not in msg else msg
+
+
+def load(overrides: list[str] | None = None) -> DictConfig:
+    """Build the resolved config from `key=value` strings."""
+    overrides = list(overrides or [])
+    for item in overrides:
+        if "=" not in item or item.startswith("="):
+            raise ConfigError(f"bad argument {item!r}: overrides are key=value, e.g. env=inverted_pendulum")
+    _check_keys([item.split("=", 1)[0].lstrip("+~") for item in overrides])
+    schema = OmegaConf.structured(Config)
+    try:
+        cli = OmegaConf.from_dotlist(overrides)
+        merged_cli = OmegaConf.merge(schema, cli)  # checks keys and types before env lookup
+        env = merged_cli.env
+        if env not in ENV_NAMES:
+            raise ConfigError(f"env={env!r} is not an environment; valid: {', '.join(ENV_NAMES)}")
+        cfg = OmegaConf.merge(schema, _env_defaults(env), cli)
+    except OmegaConfBaseException as err:
+        raise ConfigError(_one_line(err)) from None
+    validate(cfg)
+    OmegaConf.set_readonly(cfg, True)
+    return cfg
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ConfigError(message)
+
+
+def validate(cfg) -> None:
+    """Value checks that types alone cannot express."""
+    _require(cfg.env in ENV_NAMES, f"env={cfg.env!r} is not an environment; valid: {', '.join(ENV_NAMES)}")
+    _require(cfg.algo in ALGOS, f"algo={cfg.algo!r} is not an algorithm; valid: {', '.join(ALGOS)}")
+    _require(cfg.num_seeds >= 1, f"num_seeds={cfg.num_seeds} must be >= 1")
+    _require(cfg.seed >= 0, f"seed={cfg.seed} must be >= 0")
+    _require(cfg.eval_episodes >= 1, f"eval_episodes={cfg.eval_episodes} must be >= 1")
+    _require(cfg.max_episode_steps is None or cfg.max_episode_steps >= 1,
+             f"max_episode_steps={cfg.max_episode_steps} must be >= 1 (or null for the env's default)")
+    p = cfg.ppo
+    for key in ("num_envs", "num_steps", "update_epochs", "num_minibatches"):
+        _require(p[key] >= 1, f"ppo.{key}={p[key]} must be >= 1")
+    batch = p.num_envs * p.num_steps
+    _require(cfg.total_timesteps >= batch,
+             f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * ppo.num_steps = {batch} (one PPO iteration)")
+    _require(batch % p.num_minibatches == 0,
+             f"ppo.num_minibatches={p.num_minibatches} must divide ppo.num_envs * ppo.num_steps = {batch}")
+    _require(p.lr > 0, f"ppo.lr={p.lr} must be > 0")
+    _require(0 < p.gamma <= 1, f"ppo.gamma={p.gamma} must be in (0, 1]")
+    _require(0 <= p.gae_lambda <= 1, f"ppo.gae_lambda={p.gae_lambda} must be in [0, 1]")
+    _require(p.clip_eps > 0, f"ppo.clip_eps={p.clip_eps} must be > 0")
+    _require(p.max_grad_norm > 0, f"ppo.max_grad_norm={p.max_grad_norm} must be > 0")
+    for key in ("actor_hidden", "critic_hidden"):
+        widths = list(cfg.network[key])
+        _require(all(w >= 1 for w in widths), f"network.{key}={widths} must be positive widths")
+
+
+def to_container(cfg) -> dict:
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def from_container(data: dict) -> DictConfig:
+    """Rebuild a saved config (e.g. from a run directory), checked against the schema."""
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), data)
+    validate(cfg)
+    return cfg
+
+
+__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "load", "validate", "to_container",
+           "from_container", "dataclasses"]

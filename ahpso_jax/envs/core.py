@@ -1,0 +1,103 @@
+"""One functional environment API over gymnax and MJX.
+
+An `Env` is a frozen bundle of pure functions. `reset(key)` and
+`step(key, state, action)` take and return explicit state, so they jit, vmap
+and scan. `step` auto-resets: when an episode ends, the returned state already
+holds the first observation of the next episode, and `StepOutput` carries what
+the learner needs about the episode that just ended:
+
+- `terminated`: the MDP reached a terminal state (value of the next state is 0);
+- `truncated`: the time limit cut the episode (bootstrap from `final_obs`);
+- `final_obs`: the observation reached by this step, before any reset;
+- `episode_return`/`episode_length`: totals of the episode, valid where `done`.
+
+Backends only provide `core_reset(key) -> (core_state, obs)` and
+`core_step(core_state, action) -> (core_state, obs, reward, terminated)`;
+time limits and auto-reset live here, once, for every backend.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass
+class EnvState:
+    core: Any
+    obs: jax.Array
+    episode_return: jax.Array
+    episode_length: jax.Array
+
+
+@struct.dataclass
+class StepOutput:
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    final_obs: jax.Array
+    episode_return: jax.Array
+    episode_length: jax.Array
+
+    @property
+    def done(self) -> jax.Array:
+        return jnp.logical_or(self.terminated, self.truncated)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Env:
+    """A vmappable environment with auto-reset and a time limit.
+
+    `num_actions` is set for discrete action spaces (actions are int32 in
+    [0, num_actions)); for continuous ones it is None and actions are float
+    vectors of `action_size` in [action_low, action_high] (the env's own units;
+    `step` clips to the bounds).
+    """
+
+    name: str
+    obs_size: int
+    action_size: int
+    num_actions: int | None
+    action_low: float
+    action_high: float
+    max_episode_steps: int
+    core_reset: Callable[[jax.Array], tuple[Any, jax.Array]]
+    core_step: Callable[[Any, jax.Array], tuple[Any, jax.Array, jax.Array, jax.Array]]
+
+    @property
+    def discrete(self) -> bool:
+        return self.num_actions is not None
+
+    def reset(self, key: jax.Array) -> EnvState:
+        core, obs = self.core_reset(key)
+        return EnvState(core, obs, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
+
+    def step(self, key: jax.Array, state: EnvState, action: jax.Array) -> tuple[EnvState, StepOutput]:
+        """One step; if the episode ends, the next state is a fresh reset drawn with `key`."""
+        return self.step_with_reset(state, action, self.reset(key))
+
+    def step_with_reset(self, state: EnvState, action: jax.Array, reset: EnvState) -> tuple[EnvState, StepOutput]:
+        """One step; if the episode ends, continue from `reset` (a state from `reset()`).
+
+        Taking the reset state as an argument lets a caller draw the resets of a
+        whole rollout in one batch, outside the sequential `lax.scan`: random
+        number generation inside a scan body is slow on CPU (threefry is a
+        rolled loop there).
+        """
+        if not self.discrete:
+            action = jnp.clip(action, self.action_low, self.action_high)
+        core, obs, reward, terminated = self.core_step(state.core, action)
+        reward = jnp.asarray(reward, jnp.float32)
+        terminated = jnp.asarray(terminated, bool)
+        episode_return = state.episode_return + reward
+        episode_length = state.episode_length + 1
+        truncated = jnp.logical_and(episode_length >= self.max_episode_steps, ~terminated)
+        done = jnp.logical_or(terminated, truncated)
+        stepped = EnvState(core, obs, episode_return, episode_length)
+        next_state = jax.tree.map(lambda r, c: jnp.where(done, r, c), reset, stepped)
+        out = StepOutput(reward, terminated, truncated, obs, episode_return, episode_length)
+        return next_state, out

@@ -1,0 +1,130 @@
+"""Flax actor and critic, and the action distributions they parameterise.
+
+The actor and critic are separate modules with separate parameter pytrees, so
+the swarm can treat the actor alone as a particle. The paper's actor has one
+hidden layer and a tanh output (section 5.2); widths and depth are config.
+
+Continuous head: a Gaussian whose mean is `low + (high - low) * (tanh(z) + 1) / 2`
+(the paper's tanh output, scaled to the action bounds) and whose log-std is a
+learned, state-independent vector. Samples are not squashed: the environment
+clips them to the bounds (`Env.step`), and log-probabilities are those of the
+unclipped Gaussian sample, as in CleanRL/PureJaxRL. The deterministic action is
+the mean, which is always inside the bounds.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _dense(features: int, scale: float) -> nn.Dense:
+    return nn.Dense(features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros)
+
+
+class Actor(nn.Module):
+    """Returns logits (discrete) or (mean, log_std) (continuous)."""
+
+    hidden: Sequence[int]
+    num_actions: int | None
+    action_size: int = 1
+    action_low: float = -1.0
+    action_high: float = 1.0
+    init_log_std: float = 0.0
+
+    @nn.compact
+    def __call__(self, obs):
+        x = obs
+        for width in self.hidden:
+            x = jnp.tanh(_dense(width, np.sqrt(2))(x))
+        if self.num_actions is not None:
+            return _dense(self.num_actions, 0.01)(x)
+        z = jnp.tanh(_dense(self.action_size, 0.01)(x))
+        mean = self.action_low + (self.action_high - self.action_low) * (z + 1.0) / 2.0
+        log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
+        return mean, jnp.broadcast_to(log_std, mean.shape)
+
+
+class Critic(nn.Module):
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs):
+        x = obs
+        for width in self.hidden:
+            x = jnp.tanh(_dense(width, np.sqrt(2))(x))
+        return _dense(1, 1.0)(x)[..., 0]
+
+
+# --- distributions over the actor's output -----------------------------------
+# `discrete` is static (known from the Env), so each helper traces one branch.
+
+_LOG_2PI = float(np.log(2 * np.pi))
+
+
+def action_noise(key, shape, out_size: int, discrete: bool):
+    """Noise for `sample_with_noise`, drawn in one batch ahead of a rollout.
+
+    Gumbel noise per logit (discrete) or standard normals (continuous), for a
+    batch `shape` of samples.
+    """
+    if discrete:
+        return jax.random.gumbel(key, shape + (out_size,))
+    return jax.random.normal(key, shape + (out_size,))
+
+
+def sample_with_noise(noise, out, discrete: bool):
+    """A policy sample from pre-drawn noise: Gumbel-max, or mean + std * eps."""
+    if discrete:
+        return jnp.argmax(out + noise, axis=-1).astype(jnp.int32)
+    mean, log_std = out
+    return mean + jnp.exp(log_std) * noise
+
+
+def sample(key, out, discrete: bool):
+    size = out.shape[-1] if discrete else out[0].shape[-1]
+    shape = out.shape[:-1] if discrete else out[0].shape[:-1]
+    return sample_with_noise(action_noise(key, shape, size, discrete), out, discrete)
+
+
+def log_prob(out, action, discrete: bool):
+    if discrete:
+        logp = jax.nn.log_softmax(out)
+        return jnp.take_along_axis(logp, action[..., None], axis=-1)[..., 0]
+    mean, log_std = out
+    z = (action - mean) * jnp.exp(-log_std)
+    return jnp.sum(-0.5 * z**2 - log_std - 0.5 * _LOG_2PI, axis=-1)
+
+
+def entropy(out, discrete: bool):
+    if discrete:
+        logp = jax.nn.log_softmax(out)
+        return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
+    _, log_std = out
+    return jnp.sum(log_std + 0.5 * (_LOG_2PI + 1.0), axis=-1)
+
+
+def mode(out, discrete: bool):
+    """The deterministic action: argmax, or the Gaussian mean."""
+    if discrete:
+        return jnp.argmax(out, axis=-1).astype(jnp.int32)
+    return out[0]
+
+
+def make_actor(env, network_cfg) -> Actor:
+    return Actor(
+        hidden=tuple(network_cfg.actor_hidden),
+        num_actions=env.num_actions,
+        action_size=env.action_size,
+        action_low=env.action_low,
+        action_high=env.action_high,
+        init_log_std=network_cfg.init_log_std,
+    )
+
+
+def make_critic(network_cfg) -> Critic:
+    return Critic(hidden=tuple(network_cfg.critic_hidden))

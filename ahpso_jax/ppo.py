@@ -1,0 +1,171 @@
+"""PPO (paper section 2.2): rollout, GAE, the clipped loss (eq 4, 5), one iteration.
+
+`make_ppo(env, cfg)` returns `(init, iteration)`: `init(key) -> PPOState` and
+`iteration(state) -> (state, metrics)`, pure functions for one seed, to be
+scanned over iterations and vmapped over seeds by the trainer (and reused as
+they are by the hybrid). One iteration = a rollout of `num_steps` x `num_envs`
+env steps, then `update_epochs` x `num_minibatches` Adam steps.
+
+Truncation vs termination: the value target bootstraps from V(final_obs), the
+state the step reached before auto-reset, unless the MDP terminated; the GAE
+recursion is cut at every episode end (eq: delta_t = r_t + gamma (1 - term_t)
+V(s'_t) - V(s_t), A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+import jax.flatten_util
+from flax import struct
+
+from ahpso_jax import networks
+from ahpso_jax.envs import Env, EnvState
+
+
+@struct.dataclass
+class PPOState:
+    params: Any  # {"actor": ..., "critic": ...}
+    opt_state: Any
+    env_state: EnvState  # batched over num_envs
+    key: jax.Array
+
+
+def gae(rewards, values, next_values, terminated, done, gamma: float, lam: float):
+    """Generalised advantage estimation over a time-major rollout [T, ...].
+
+    `next_values[t]` is V of the state reached by step t (before any reset).
+    Returns (advantages, value targets).
+    """
+    deltas = rewards + gamma * (1.0 - terminated) * next_values - values
+
+    def backward(carry, x):
+        delta, d = x
+        carry = delta + gamma * lam * (1.0 - d) * carry
+        return carry, carry
+
+    _, adv = jax.lax.scan(backward, jnp.zeros_like(deltas[0]), (deltas, done), reverse=True)
+    return adv, adv + values
+
+
+def clipped_surrogate(ratio, advantages, clip_eps: float):
+    """Eq 4, per sample: min(r A, clip(r, 1 - eps, 1 + eps) A)."""
+    return jnp.minimum(ratio * advantages, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * advantages)
+
+
+def num_iterations(cfg) -> int:
+    return cfg.total_timesteps // (cfg.ppo.num_envs * cfg.ppo.num_steps)
+
+
+def make_optimizer(cfg) -> optax.GradientTransformation:
+    p = cfg.ppo
+    lr = p.lr
+    if p.anneal_lr:
+        updates_per_iteration = p.update_epochs * p.num_minibatches
+        n_iterations = num_iterations(cfg)
+        lr = lambda count: p.lr * (1.0 - (count // updates_per_iteration) / n_iterations)
+    return optax.chain(optax.clip_by_global_norm(p.max_grad_norm), optax.adam(lr, eps=1e-5))
+
+
+def make_ppo(env: Env, cfg):
+    p = cfg.ppo
+    actor = networks.make_actor(env, cfg.network)
+    critic = networks.make_critic(cfg.network)
+    discrete = env.discrete
+    optimizer = make_optimizer(cfg)
+    batch_size = p.num_envs * p.num_steps
+    minibatch_size = batch_size // p.num_minibatches
+
+    def init(key) -> PPOState:
+        k_actor, k_critic, k_env, key = jax.random.split(key, 4)
+        obs = jnp.zeros((env.obs_size,))
+        params = {"actor": actor.init(k_actor, obs), "critic": critic.init(k_critic, obs)}
+        env_state = jax.vmap(env.reset)(jax.random.split(k_env, p.num_envs))
+        return PPOState(params, optimizer.init(jax.flatten_util.ravel_pytree(params)[0]), env_state, key)
+
+    out_size = env.num_actions if discrete else env.action_size
+
+    def rollout(actor_params, env_state, key):
+        """`num_steps` env steps with the sampling policy.
+
+        All randomness (action noise, reset states) is drawn in one batch before
+        the scan, and values are computed after it, in one batch: the scan body
+        is only the actor's forward pass and the physics.
+        """
+        k_noise, k_reset = jax.random.split(key)
+        noise = networks.action_noise(k_noise, (p.num_steps, p.num_envs), out_size, discrete)
+        resets = jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (p.num_steps, p.num_envs)))
+
+        def step(env_state, xs):
+            noise, reset = xs
+            obs = env_state.obs
+            out = actor.apply(actor_params, obs)
+            action = networks.sample_with_noise(noise, out, discrete)
+            logp = networks.log_prob(out, action, discrete)
+            env_state, so = jax.vmap(env.step_with_reset)(env_state, action, reset)
+            # Only what the update needs leaves the loop: each stacked output costs a copy per step.
+            return env_state, (obs, action, logp, so.reward, so.terminated, so.done, so.final_obs, so.episode_return)
+
+        return jax.lax.scan(step, env_state, (noise, resets))
+
+    def loss_fn(params, mb):
+        obs, action, old_logp, adv, target = mb
+        out = actor.apply(params["actor"], obs)
+        logp = networks.log_prob(out, action, discrete)
+        log_ratio = logp - old_logp
+        ratio = jnp.exp(log_ratio)
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        policy_loss = -clipped_surrogate(ratio, adv, p.clip_eps).mean()
+        value_loss = jnp.mean((critic.apply(params["critic"], obs) - target) ** 2)  # eq 5
+        ent = networks.entropy(out, discrete).mean()
+        total = policy_loss + p.vf_coef * value_loss - p.ent_coef * ent
+        stats = {
+            "policy_loss": policy_loss,
+            "value_loss": value_loss,
+            "entropy": ent,
+            "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
+            "clip_frac": jnp.mean(jnp.abs(ratio - 1.0) > p.clip_eps),
+        }
+        return total, stats
+
+    def update_epoch(carry, key):
+        flat, opt_state, batch, unravel_like = carry
+        _, unravel = jax.flatten_util.ravel_pytree(unravel_like)
+        grad_fn = jax.grad(lambda f, mb: loss_fn(unravel(f), mb), has_aux=True)
+
+        def update_minibatch(carry, mb):
+            flat, opt_state = carry
+            grads, stats = grad_fn(flat, mb)
+            updates, opt_state = optimizer.update(grads, opt_state, flat)
+            return (flat + updates, opt_state), stats
+
+        perm = jax.random.permutation(key, batch_size)
+        minibatches = jax.tree.map(lambda x: x[perm].reshape((p.num_minibatches, minibatch_size) + x.shape[1:]), batch)
+        (flat, opt_state), stats = jax.lax.scan(update_minibatch, (flat, opt_state), minibatches)
+        return (flat, opt_state, batch, unravel_like), stats
+
+    def iteration(state: PPOState):
+        key, k_roll, k_epochs = jax.random.split(state.key, 3)
+        env_state, traj = rollout(state.params["actor"], state.env_state, k_roll)
+        obs, action, logp, reward, terminated, done, final_obs, episode_return = traj
+        values = critic.apply(state.params["critic"], obs)
+        next_values = critic.apply(state.params["critic"], final_obs)
+        terminated = terminated.astype(jnp.float32)
+        done = done.astype(jnp.float32)
+        adv, target = gae(reward, values, next_values, terminated, done, p.gamma, p.gae_lambda)
+        flat = lambda x: x.reshape((batch_size,) + x.shape[2:])
+        batch = jax.tree.map(flat, (obs, action, logp, adv, target))
+        flat, unravel = jax.flatten_util.ravel_pytree(state.params)
+        (flat, opt_state, _, _), stats = jax.lax.scan(
+            update_epoch, (flat, state.opt_state, batch, state.params), jax.random.split(k_epochs, p.update_epochs))
+        params = unravel(flat)
+        episodes = done.sum()
+        metrics = {k: v.mean() for k, v in stats.items()}
+        metrics["episodes"] = episodes
+        metrics["return_mean"] = jnp.where(episodes > 0, (episode_return * done).sum() / jnp.maximum(episodes, 1), jnp.nan)
+        return PPOState(params, opt_state, env_state, key), metrics
+
+    return init, iteration

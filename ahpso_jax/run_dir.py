@@ -1,0 +1,142 @@
+"""What a run leaves behind, written all at once or not at all.
+
+Files go to a hidden staging folder beside the run directory, which is renamed
+into place only after every file is written. A run that fails leaves
+`<run_dir>.failed/` (with `error.txt`) instead, never a directory that looks
+complete.
+
+- `config.yaml`: the fully resolved config;
+- `metrics.csv`: one row per (seed, iteration);
+- `summary.json`: totals and the final deterministic evaluation;
+- `learning_curve.png`: mean return against iteration, band across seeds;
+- `params.msgpack`: actor and critic parameters of every seed (leading seed
+  axis), Flax's msgpack serialisation (no pickle); read by `load_policy`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import shutil
+import time
+import warnings
+from pathlib import Path
+
+import jax
+
+import numpy as np
+from flax import serialization
+from omegaconf import OmegaConf
+
+from ahpso_jax import config as config_lib
+
+PARAMS_FILE = "params.msgpack"
+
+
+def default_run_dir(cfg) -> Path:
+    return Path("runs") / f"{cfg.env}-{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def check_target(run_dir: Path) -> None:
+    if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
+        raise config_lib.ConfigError(f"run_dir={str(run_dir)!r} already exists and is not empty; choose another run_dir")
+
+
+@contextlib.contextmanager
+def staged(run_dir: Path):
+    """Yield a staging folder; on success it becomes `run_dir`, on error `<run_dir>.failed`."""
+    run_dir = Path(run_dir)
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    stage = run_dir.parent / f".{run_dir.name}.incomplete-{os.getpid()}"
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir()
+    try:
+        yield stage
+    except BaseException as err:
+        (stage / "error.txt").write_text(f"{type(err).__name__}: {err}\n")
+        failed = run_dir.parent / f"{run_dir.name}.failed"
+        shutil.rmtree(failed, ignore_errors=True)
+        stage.rename(failed)
+        raise
+    if run_dir.exists():
+        run_dir.rmdir()  # check_target guaranteed it is empty
+    stage.rename(run_dir)
+
+
+METRIC_COLUMNS = ("seed", "iteration", "env_steps", "wall_time_s", "return_mean", "episodes", "policy_loss",
+                  "value_loss", "entropy", "approx_kl", "clip_frac")
+
+
+def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], env_steps: np.ndarray, wall_times: np.ndarray):
+    """`metrics[name]` is `[iterations, seeds]`; empty cell where no episode ended."""
+    n_iter = len(env_steps)
+    extra = sorted(k for k in metrics if k not in METRIC_COLUMNS)
+    columns = list(METRIC_COLUMNS) + extra
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        for s, seed in enumerate(seeds):
+            for i in range(n_iter):
+                row = {"seed": seed, "iteration": i, "env_steps": int(env_steps[i]), "wall_time_s": wall_times[i]}
+                row.update({k: np.asarray(v)[i, s] for k, v in metrics.items()})
+                w.writerow(["" if isinstance(row[c], float | np.floating) and not np.isfinite(row[c])
+                            else (f"{row[c]:.6g}" if isinstance(row[c], float | np.floating) else int(row[c]))
+                            for c in columns])
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    path.write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def write_config(path: Path, cfg) -> None:
+    path.write_text(OmegaConf.to_yaml(cfg))
+
+
+def save_params(path: Path, params) -> None:
+    state = serialization.to_state_dict(jax.tree.map(np.asarray, params))
+    path.write_bytes(serialization.msgpack_serialize(state))
+
+
+def load_params(path: Path):
+    return serialization.msgpack_restore(Path(path).read_bytes())
+
+
+def forward_fill(x: np.ndarray) -> np.ndarray:
+    """Fill NaNs (iterations with no finished episode) with the last value, per column."""
+    x = np.array(x, dtype=float)
+    for j in range(x.shape[1]):
+        last = np.nan
+        for i in range(x.shape[0]):
+            if np.isnan(x[i, j]):
+                x[i, j] = last
+            else:
+                last = x[i, j]
+    return x
+
+
+def plot_learning_curve(path: Path, returns: np.ndarray, title: str, x=None, xlabel: str = "PPO iteration") -> None:
+    """Mean return across seeds with a min-max band; `returns` is `[iterations, seeds]`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    r = forward_fill(returns)
+    x = np.arange(1, r.shape[0] + 1) if x is None else x
+    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=110)
+    with warnings.catch_warnings():  # all-NaN rows before the first finished episode
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean, lo, hi = np.nanmean(r, 1), np.nanmin(r, 1), np.nanmax(r, 1)
+    ax.plot(x, mean, lw=1.5, label=f"mean of {r.shape[1]} seed(s)")
+    if r.shape[1] > 1:
+        ax.fill_between(x, lo, hi, alpha=0.25, label="min-max across seeds")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("episode return")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

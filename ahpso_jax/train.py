@@ -1,0 +1,107 @@
+"""`python -m ahpso_jax.train key=value ...`: config -> one compiled program -> run directory.
+
+Exit status 0 on success, 2 on bad input (one line on stderr naming the key
+and what is valid), 1 if training itself fails.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from ahpso_jax import config as config_lib
+from ahpso_jax import run_dir as run_dir_lib
+from ahpso_jax.progress import Progress
+from ahpso_jax.training import make_train, seed_keys, sizes
+
+
+def compiler_options() -> dict:
+    """XLA options for our one program.
+
+    On CPU, LLVM optimisation level 1 instead of the default 2 cut compile time
+    by about a third on this project's programs with no measurable change in
+    run time (experiments/bench_ppo.py).
+    """
+    return {"xla_backend_optimization_level": 1} if jax.default_backend() == "cpu" else {}
+
+
+def run(cfg, run_dir: Path | None = None) -> dict:
+    """Train as `cfg` says, write the run directory, return the summary dict."""
+    run_dir = Path(run_dir or cfg.run_dir or run_dir_lib.default_run_dir(cfg))
+    run_dir_lib.check_target(run_dir)
+    t_start = time.perf_counter()
+
+    num_iterations, steps_per_iteration = sizes(cfg)
+    progress = Progress(num_iterations, steps_per_iteration, cfg.num_seeds, enabled=cfg.progress)
+    trainer = make_train(cfg, progress=progress)
+    keys = seed_keys(cfg)
+
+    t0 = time.perf_counter()
+    compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
+    compile_time = time.perf_counter() - t0
+
+    progress.begin()
+    t0 = time.perf_counter()
+    state, metrics, final_returns = jax.block_until_ready(compiled(keys))
+    train_time = time.perf_counter() - t0
+    progress.end()
+
+    metrics = jax.tree.map(np.asarray, metrics)
+    final_returns = np.asarray(final_returns)
+    seeds = list(range(cfg.seed, cfg.seed + cfg.num_seeds))
+    env_steps = (np.arange(trainer.num_iterations) + 1) * trainer.steps_per_iteration
+    summary = {
+        "env": cfg.env,
+        "algo": cfg.algo,
+        "num_seeds": cfg.num_seeds,
+        "seeds": seeds,
+        "final_return": [float(r) for r in final_returns.mean(axis=1)],
+        "final_return_mean": float(final_returns.mean()),
+        "eval_episodes": cfg.eval_episodes,
+        "iterations": trainer.num_iterations,
+        "env_steps_total": int(env_steps[-1]) * cfg.num_seeds,
+        "env_steps_per_seed": int(env_steps[-1]),
+        "compile_time_s": round(compile_time, 3),
+        "train_time_s": round(train_time, 3),
+        "env_steps_per_s": round(int(env_steps[-1]) * cfg.num_seeds / train_time, 1),
+        "wall_time_s": None,
+        "jax_version": jax.__version__,
+        "device": str(jax.devices()[0].platform),
+    }
+    with run_dir_lib.staged(run_dir) as stage:
+        run_dir_lib.write_config(stage / "config.yaml", cfg)
+        run_dir_lib.write_metrics_csv(stage / "metrics.csv", metrics, seeds, env_steps, progress.wall_times())
+        run_dir_lib.plot_learning_curve(stage / "learning_curve.png", metrics["return_mean"],
+                                        title=f"{cfg.algo} on {cfg.env}")
+        run_dir_lib.save_params(stage / run_dir_lib.PARAMS_FILE, state.params)
+        summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
+        run_dir_lib.write_summary(stage / "summary.json", summary)
+    summary["run_dir"] = str(run_dir)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__.strip() + "\n\nKeys (defaults):\n" + config_lib.describe())
+        return 0
+    try:
+        cfg = config_lib.load(argv)
+        run_dir = Path(cfg.run_dir) if cfg.run_dir else run_dir_lib.default_run_dir(cfg)
+        run_dir_lib.check_target(run_dir)
+    except config_lib.ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    summary = run(cfg, run_dir)
+    returns = ", ".join(f"{r:.1f}" for r in summary["final_return"])
+    print(f"{cfg.algo} on {cfg.env}: final return {returns} | {summary['env_steps_total']:,} env steps | "
+          f"compile {summary['compile_time_s']:.1f} s, train {summary['train_time_s']:.1f} s | {summary['run_dir']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

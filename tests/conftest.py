@@ -1,0 +1,21 @@
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(args, cwd, timeout=600):
+    """Run `python -m ahpso_jax.train` in a subprocess; returns CompletedProcess."""
+    import subprocess
+
+    env = dict(os.environ)
+    return subprocess.run([sys.executable, "-m", "ahpso_jax.train", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.fixture
+def cli(tmp_path):
+    return lambda *args: run_cli(list(args), cwd=tmp_path)

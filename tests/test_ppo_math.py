@@ -1,0 +1,73 @@
+"""GAE and the clipped surrogate against references computed independently."""
+
+import jax.numpy as jnp
+import numpy as np
+
+from ahpso_jax import networks, ppo
+
+
+def gae_reference(rewards, values, next_values, terminated, truncated, gamma, lam):
+    """Plain loops over [T, N]: bootstrap from next_values unless terminated; cut at any episode end."""
+    T, N = rewards.shape
+    adv = np.zeros((T, N))
+    for n in range(N):
+        running = 0.0
+        for t in reversed(range(T)):
+            done = terminated[t, n] or truncated[t, n]
+            if done:
+                running = 0.0
+            bootstrap = 0.0 if terminated[t, n] else gamma * next_values[t, n]
+            delta = rewards[t, n] + bootstrap - values[t, n]
+            running = delta + gamma * lam * running
+            adv[t, n] = running
+    return adv, adv + values
+
+
+def test_gae_matches_numpy_reference_with_terminations_and_truncations():
+    rng = np.random.default_rng(0)
+    T, N = 37, 5
+    rewards = rng.normal(size=(T, N))
+    values = rng.normal(size=(T, N))
+    next_values = rng.normal(size=(T, N))
+    terminated = rng.random((T, N)) < 0.1
+    truncated = (rng.random((T, N)) < 0.1) & ~terminated
+    assert terminated.any() and truncated.any()
+    done = terminated | truncated
+    adv, target = ppo.gae(jnp.asarray(rewards), jnp.asarray(values), jnp.asarray(next_values),
+                          jnp.asarray(terminated, jnp.float32), jnp.asarray(done, jnp.float32), 0.97, 0.9)
+    ref_adv, ref_target = gae_reference(rewards, values, next_values, terminated, truncated, 0.97, 0.9)
+    np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(target, ref_target, rtol=1e-5, atol=1e-5)
+
+
+def test_gae_bootstraps_on_truncation_not_on_termination():
+    ones = jnp.ones((1, 1))
+    zeros = jnp.zeros((1, 1))
+    # one step, reward 1, V(s) = 0, V(s') = 10, gamma = 0.5
+    adv_trunc, _ = ppo.gae(ones, zeros, 10 * ones, zeros, ones, 0.5, 1.0)
+    adv_term, _ = ppo.gae(ones, zeros, 10 * ones, ones, ones, 0.5, 1.0)
+    assert float(adv_trunc[0, 0]) == 6.0
+    assert float(adv_term[0, 0]) == 1.0
+
+
+def test_clipped_surrogate_hand_computed_both_sides_of_the_clip():
+    ratio = jnp.array([0.5, 0.9, 1.0, 1.1, 1.5, 0.5, 0.9, 1.1, 1.5])
+    adv = jnp.array([2.0, 2.0, 2.0, 2.0, 2.0, -1.0, -1.0, -1.0, -1.0])
+    got = ppo.clipped_surrogate(ratio, adv, 0.2)
+    # A > 0: min(rA, clip(r)A): 0.5*2=1.0 (clip would give 1.6, min keeps 1.0); 1.8; 2.0; 2.2; clipped to 1.2*2=2.4
+    # A < 0: 0.5 -> min(-0.5, -0.8) = -0.8 (clipped); -0.9; -1.1; 1.5 -> min(-1.5, -1.2) = -1.5
+    want = [1.0, 1.8, 2.0, 2.2, 2.4, -0.8, -0.9, -1.1, -1.5]
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+
+
+def test_distributions_log_prob_and_entropy():
+    logits = jnp.log(jnp.array([[0.25, 0.75]]))
+    np.testing.assert_allclose(networks.log_prob(logits, jnp.array([1]), True), [np.log(0.75)], rtol=1e-6)
+    np.testing.assert_allclose(networks.entropy(logits, True), [-(0.25 * np.log(0.25) + 0.75 * np.log(0.75))],
+                               rtol=1e-6)
+    mean, log_std = jnp.array([[0.5]]), jnp.array([[np.log(2.0)]])
+    x = 1.5
+    ref = -0.5 * ((x - 0.5) / 2.0) ** 2 - np.log(2.0) - 0.5 * np.log(2 * np.pi)
+    np.testing.assert_allclose(networks.log_prob((mean, log_std), jnp.array([[x]]), False), [ref], rtol=1e-6)
+    np.testing.assert_allclose(networks.entropy((mean, log_std), False), [0.5 * np.log(2 * np.pi * np.e * 4.0)],
+                               rtol=1e-6)
