@@ -69,6 +69,7 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         "train_time_s": round(train_time, 3),
         "env_steps_per_s": round(int(env_steps[-1]) * cfg.num_seeds / train_time, 1),
         "wall_time_s": None,
+        "traces": len(trainer.traces),
         "jax_version": jax.__version__,
         "device": str(jax.devices()[0].platform),
     }

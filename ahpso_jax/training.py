@@ -34,6 +34,7 @@ class Trainer(NamedTuple):
     actor: networks.Actor
     num_iterations: int
     steps_per_iteration: int
+    traces: list  # one entry appended each time `train` is traced (compile-once check)
 
 
 def sizes(cfg) -> tuple[int, int]:
@@ -63,12 +64,21 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     def finish(state, key):
         return evaluate(state.params["actor"], key, cfg.eval_episodes)
 
+    traces = []
+
     def train(keys):
-        k_init, k_eval = jnp.moveaxis(jax.vmap(jax.random.split)(keys), 1, 0)
-        state = jax.vmap(init)(k_init)
+        traces.append(keys.shape)  # runs at trace time only
+        # One seed: no batch axis at all. The same numbers (tests/test_training.py),
+        # but XLA's CPU code for size-1 batched matmuls is ~20% slower than plain ones.
+        batched = keys.shape[0] > 1
+        over_seeds = jax.vmap if batched else (lambda f: f)
+        keys = keys if batched else keys[0]
+        split = over_seeds(jax.random.split)(keys)  # [..., 2, key]
+        k_init, k_eval = split[..., 0, :], split[..., 1, :]
+        state = over_seeds(init)(k_init)
 
         def body(state, i):
-            state, metrics = jax.vmap(iteration)(state)
+            state, metrics = over_seeds(iteration)(state)
             if progress is not None:
                 report = ((i + 1) % progress_every == 0) | (i == n_iterations - 1)
                 jax.lax.cond(report, lambda: jax.debug.callback(progress, i, metrics["return_mean"], ordered=False),
@@ -76,14 +86,18 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
             return state, metrics
 
         state, metrics = jax.lax.scan(body, state, jnp.arange(n_iterations))
-        return state, metrics, jax.vmap(finish)(state, k_eval)
+        final = over_seeds(finish)(state, k_eval)
+        if not batched:  # restore the seed axis: state [1, ...], metrics [I, 1], final [1, E]
+            state, final = jax.tree.map(lambda x: x[None], (state, final))
+            metrics = jax.tree.map(lambda x: x[:, None], metrics)
+        return state, metrics, final
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)
         state, metrics = jax.lax.scan(lambda s, _: iteration(s), init(k_init), None, n_iterations)
         return state, metrics, finish(state, k_eval)
 
-    return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration)
+    return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, traces)
 
 
 def seed_keys(cfg) -> jax.Array:

@@ -1,0 +1,188 @@
+"""PPO benchmark: raw env throughput, PPO throughput, compile time, time to solve.
+
+    python experiments/bench_ppo.py            # everything (~3 minutes on 2 cores)
+    python experiments/bench_ppo.py --quick    # skip the shell (CLI) timings
+
+Prints a table and saves experiments/results/bench_ppo.{json,md}. All numbers
+in one run, side by side, on whatever machine runs it (`device` says which).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ahpso_jax import config, envs, training
+from ahpso_jax.train import compiler_options
+
+RESULTS = Path(__file__).parent / "results"
+PUREJAXRL_CARTPOLE = ["ppo.num_envs=4", "ppo.num_steps=128", "ppo.update_epochs=4", "ppo.num_minibatches=4",
+                      "total_timesteps=500000", "ppo.lr=2.5e-4"]
+
+
+def raw_env_throughput(name: str, num_envs: int, steps: int = 2000) -> float:
+    """Env steps/s of the vmapped env alone under a uniformly random policy."""
+    env = envs.make(name)
+
+    def run(key):
+        state = jax.vmap(env.reset)(jax.random.split(key, num_envs))
+
+        def body(state, key):
+            k_act, k_env = jax.random.split(key)
+            if env.discrete:
+                action = jax.random.randint(k_act, (num_envs,), 0, env.num_actions)
+            else:
+                action = jax.random.uniform(k_act, (num_envs, env.action_size), minval=env.action_low,
+                                            maxval=env.action_high)
+            state, out = jax.vmap(env.step)(jax.random.split(k_env, num_envs), state, action)
+            return state, out.reward.sum()
+
+        return jax.lax.scan(body, state, jax.random.split(key, steps))[1].sum()
+
+    compiled = jax.jit(run).lower(jax.random.PRNGKey(0)).compile(compiler_options())
+    jax.block_until_ready(compiled(jax.random.PRNGKey(0)))
+    t0 = time.perf_counter()
+    jax.block_until_ready(compiled(jax.random.PRNGKey(1)))
+    return num_envs * steps / (time.perf_counter() - t0)
+
+
+def time_training(overrides: list[str]) -> dict:
+    """Compile and run one training program in-process; time-to-threshold from its metrics."""
+    cfg = config.load(overrides + ["progress=false"])
+    times = {}
+
+    def progress(i, _):
+        times[int(i)] = time.perf_counter()
+
+    trainer = training.make_train(cfg, progress=progress)
+    keys = training.seed_keys(cfg)
+    t0 = time.perf_counter()
+    compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _, metrics, final = jax.block_until_ready(compiled(keys))
+    train_s = time.perf_counter() - t0
+    steps = trainer.num_iterations * trainer.steps_per_iteration
+    return {"config": overrides, "compile_s": compile_s, "train_s": train_s,
+            "env_steps_per_s": steps * cfg.num_seeds / train_s, "env_steps_per_seed": steps,
+            "final_return": np.asarray(final).mean(axis=1).tolist(),
+            "return_mean": np.asarray(metrics["return_mean"]), "report_times": times, "start": t0,
+            "steps_per_iteration": trainer.steps_per_iteration}
+
+
+def first_pass(result: dict, threshold: float):
+    """(env steps, seconds after start) when the mean training return across seeds first reached threshold."""
+    r = result["return_mean"]
+    filled = np.array(r, dtype=float)
+    for j in range(filled.shape[1]):  # forward-fill iterations with no finished episode
+        for i in range(1, filled.shape[0]):
+            if np.isnan(filled[i, j]):
+                filled[i, j] = filled[i - 1, j]
+    mean = np.nanmean(filled, axis=1) if np.isfinite(filled).any() else filled[:, 0]
+    hits = np.flatnonzero(mean >= threshold)
+    if len(hits) == 0:
+        return None, None
+    i = int(hits[0])
+    seen = sorted(result["report_times"])
+    later = [k for k in seen if k >= i]
+    t = result["report_times"][later[0]] - result["start"] if later else result["train_s"]
+    return (i + 1) * result["steps_per_iteration"], t
+
+
+def shell_time(args: list[str]) -> tuple[float, dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "ahpso_jax.train", *args, f"run_dir={tmp}/run", "progress=false"],
+                       check=True, capture_output=True)
+        wall = time.perf_counter() - t0
+        return wall, json.loads((Path(tmp) / "run" / "summary.json").read_text())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    out = {"device": f"{jax.devices()[0].device_kind} ({jax.default_backend()}), {platform.processor() or platform.machine()}",
+           "jax": jax.__version__}
+
+    out["raw_env_steps_per_s"] = {
+        "cartpole@4": raw_env_throughput("cartpole", 4, 20000),
+        "cartpole@256": raw_env_throughput("cartpole", 256),
+        "cartpole_mjx@256": raw_env_throughput("cartpole_mjx", 256),
+        "inverted_pendulum@256": raw_env_throughput("inverted_pendulum", 256),
+    }
+    pj = time_training(["env=cartpole"] + PUREJAXRL_CARTPOLE)
+    out["purejaxrl_config_cartpole"] = {k: pj[k] for k in ("compile_s", "train_s", "env_steps_per_s", "final_return")}
+    out["purejaxrl_config_cartpole"]["ratio_to_raw_env@4"] = pj["env_steps_per_s"] / out["raw_env_steps_per_s"]["cartpole@4"]
+    pj8 = time_training(["env=cartpole", "num_seeds=8"] + PUREJAXRL_CARTPOLE)
+    out["purejaxrl_config_cartpole_8_seeds"] = {k: pj8[k] for k in ("compile_s", "train_s", "env_steps_per_s")}
+    out["purejaxrl_config_cartpole_8_seeds"]["train_s_ratio_to_1_seed"] = pj8["train_s"] / pj["train_s"]
+
+    solve = {}
+    for label, overrides, threshold in [
+        ("cartpole, defaults, 1 seed", ["env=cartpole"], 475),
+        ("cartpole, defaults, 8 seeds", ["env=cartpole", "num_seeds=8"], 475),
+        ("cartpole, PureJaxRL config, 1 seed", ["env=cartpole"] + PUREJAXRL_CARTPOLE, 475),
+        ("cartpole_mjx, defaults, 1 seed", ["env=cartpole_mjx"], 475),
+        ("inverted_pendulum, defaults, 1 seed", ["env=inverted_pendulum"], 450),
+        ("inverted_pendulum, defaults, 8 seeds", ["env=inverted_pendulum", "num_seeds=8"], 450),
+    ]:
+        res = pj if label.startswith("cartpole, PureJaxRL") else time_training(overrides)
+        steps, seconds = first_pass(res, threshold)
+        solve[label] = {"threshold": threshold, "env_steps_to_threshold": steps, "train_s_to_threshold": seconds,
+                        "compile_s": res["compile_s"], "train_s": res["train_s"],
+                        "final_return": res["final_return"]}
+    out["time_to_threshold"] = solve
+
+    if not args.quick:
+        out["shell"] = {}
+        for env in ("cartpole", "inverted_pendulum"):
+            wall, summary = shell_time([f"env={env}"])
+            out["shell"][env] = {"wall_s": wall, "final_return": summary["final_return"],
+                                 "compile_s": summary["compile_time_s"], "train_s": summary["train_time_s"]}
+
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "bench_ppo.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
+    md = render(out)
+    (RESULTS / "bench_ppo.md").write_text(md)
+    print(md)
+
+
+def render(out: dict) -> str:
+    f = lambda x: "n/a" if x is None else (f"{x:,.0f}" if abs(x) >= 100 else f"{x:.2f}")
+    lines = [f"# PPO benchmark ({out['device']}, jax {out['jax']})", "", "| raw env (random policy) | env steps/s |",
+             "|---|---|"]
+    lines += [f"| {k} envs | {f(v)} |" for k, v in out["raw_env_steps_per_s"].items()]
+    pj, pj8 = out["purejaxrl_config_cartpole"], out["purejaxrl_config_cartpole_8_seeds"]
+    lines += ["", "| PureJaxRL's CartPole config (4x128, 4x4, 5e5 steps) | value |", "|---|---|",
+              f"| compile (s) | {f(pj['compile_s'])} |", f"| train, 1 seed (s) | {f(pj['train_s'])} |",
+              f"| PPO env steps/s, 1 seed | {f(pj['env_steps_per_s'])} |",
+              f"| ratio to raw env at 4 envs | {pj['ratio_to_raw_env@4']:.2f} |",
+              f"| train, 8 seeds (s) | {f(pj8['train_s'])} |",
+              f"| 8 seeds / 1 seed | {pj8['train_s_ratio_to_1_seed']:.2f} |",
+              "", "| run | threshold | env steps to it | train s to it | compile s | train s | final return |",
+              "|---|---|---|---|---|---|---|"]
+    for label, r in out["time_to_threshold"].items():
+        fr = ", ".join(f"{x:.0f}" for x in r["final_return"])
+        lines.append(f"| {label} | {r['threshold']} | {f(r['env_steps_to_threshold'])} | "
+                     f"{f(r['train_s_to_threshold'])} | {f(r['compile_s'])} | {f(r['train_s'])} | {fr} |")
+    if "shell" in out:
+        lines += ["", "| `python -m ahpso_jax.train env=...` from the shell | wall s (imports, compile, files) | final return |",
+                  "|---|---|---|"]
+        for env, r in out["shell"].items():
+            lines.append(f"| {env} | {r['wall_s']:.1f} | {r['final_return'][0]:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()

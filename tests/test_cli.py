@@ -1,0 +1,90 @@
+"""The command line end to end: files of a run, load_policy, and bad input."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import ahpso_jax
+
+TINY = ["env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2",
+        "num_seeds=2"]
+
+
+def test_tiny_run_writes_every_file(cli, tmp_path):
+    result = cli(*TINY, "run_dir=out")
+    assert result.returncode == 0, result.stderr
+    run = tmp_path / "out"
+    assert sorted(p.name for p in run.iterdir()) == [
+        "config.yaml", "learning_curve.png", "metrics.csv", "params.msgpack", "summary.json"]
+    summary = json.loads((run / "summary.json").read_text())
+    for key in ("env", "algo", "num_seeds", "final_return", "env_steps_total", "compile_time_s", "train_time_s"):
+        assert key in summary, key
+    assert summary["env"] == "cartpole" and summary["algo"] == "ppo" and summary["num_seeds"] == 2
+    assert len(summary["final_return"]) == 2
+    assert summary["env_steps_total"] == 2 * 2048
+    assert summary["traces"] == 1
+    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    assert len(rows) == 2 * 4  # seeds x iterations
+    for col in ("seed", "iteration", "env_steps", "wall_time_s", "return_mean", "policy_loss", "value_loss",
+                "entropy", "approx_kl", "clip_frac"):
+        assert col in rows[0], col
+    assert [r["seed"] for r in rows] == ["0"] * 4 + ["1"] * 4
+    assert [int(r["env_steps"]) for r in rows[:4]] == [512, 1024, 1536, 2048]
+    times = [float(r["wall_time_s"]) for r in rows[:4]]
+    assert times == sorted(times) and times[-1] > 0
+    assert (run / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
+    assert "train:" in result.stderr  # the progress bar
+    assert not list(tmp_path.glob(".*incomplete*"))
+
+    policy = ahpso_jax.load_policy(run)
+    action = policy(np.zeros(4))
+    assert isinstance(action, int) and action in (0, 1)
+    assert policy(np.zeros((5, 4))).shape == (5,)
+    with pytest.raises(ValueError, match="seed_index"):
+        ahpso_jax.load_policy(run, seed_index=2)
+
+
+def test_continuous_policy_is_in_env_units(cli, tmp_path):
+    result = cli("env=inverted_pendulum", "total_timesteps=512", "ppo.num_envs=8", "ppo.num_steps=64",
+                 "eval_episodes=1", "max_episode_steps=20", "run_dir=ip", "progress=false")
+    assert result.returncode == 0, result.stderr
+    policy = ahpso_jax.load_policy(tmp_path / "ip")
+    action = policy(np.array([0.0, 0.1, 0.0, 0.0]))
+    assert action.shape == (1,) and -3.0 <= float(action[0]) <= 3.0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["learning_rate=0.1"], "unknown key 'learning_rate'; valid: algo,"),
+    (["ppo.learning_rate=0.1"], "unknown key 'ppo.learning_rate' under 'ppo'; valid: anneal_lr,"),
+    (["env=pendulum"], "env='pendulum' is not an environment; valid: cartpole, cartpole_mjx, inverted_pendulum"),
+    (["algo=sac"], "algo='sac' is not an algorithm; valid: ppo"),
+    (["seed=abc"], "seed: Value 'abc' of type 'str' could not be converted to Integer"),
+    (["total_timesteps=0"], "total_timesteps=0 must be >="),
+    (["total_timesteps=-100"], "total_timesteps=-100 must be >="),
+    (["num_seeds=0"], "num_seeds=0 must be >= 1"),
+    (["ppo.lr=-1"], "ppo.lr=-1.0 must be > 0"),
+    (["ppo"], "bad argument 'ppo': overrides are key=value"),
+])
+def test_bad_input_exits_2_with_one_line(cli, tmp_path, args, message):
+    result = cli(*args, "run_dir=bad")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert message in lines[0]
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "bad").exists() and not list(tmp_path.iterdir())
+
+
+def test_existing_run_dir_is_refused(cli, tmp_path):
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "taken" / "keep.txt").write_text("mine")
+    result = cli(*TINY, "run_dir=taken")
+    assert result.returncode == 2 and "already exists" in result.stderr
+    assert [p.name for p in (tmp_path / "taken").iterdir()] == ["keep.txt"]
+
+
+def test_help_lists_keys(cli):
+    result = cli("--help")
+    assert result.returncode == 0 and "ppo.clip_eps=0.2" in result.stdout
