@@ -45,7 +45,7 @@ def raw_env_throughput(name: str, num_envs: int, steps: int = 2000) -> float:
                 action = jax.random.uniform(k_act, (num_envs, env.action_size), minval=env.action_low,
                                             maxval=env.action_high)
             state, out = jax.vmap(env.step)(jax.random.split(k_env, num_envs), state, action)
-            return state, out.reward.sum()
+            return state, out.final_obs.sum()  # depends on the physics, so XLA cannot drop it
 
         return jax.lax.scan(body, state, jax.random.split(key, steps))[1].sum()
 

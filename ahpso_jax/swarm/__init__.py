@@ -1,0 +1,57 @@
+"""Particle swarms as pure JAX functions: AHPSO (paper section 3) and plain PSO.
+
+    best, best_fitness, history = minimize(fitness_fn, x0, key, AHPSOConfig())
+
+`x0` is any pytree; `fitness_fn(pytree) -> scalar` is minimised. For a
+fitness that needs randomness or evaluates the whole swarm at once (the
+hybrid's episodes), use `run_population` with `evaluate(key, positions)`.
+Lower level: `ahpso.init/step/move`, `pso.init/step/move`, `tell`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+from jax.flatten_util import ravel_pytree
+
+from ahpso_jax.swarm import ahpso, pso
+from ahpso_jax.swarm.ahpso import AHPSOConfig
+from ahpso_jax.swarm.pso import PSOConfig
+from ahpso_jax.swarm.state import SwarmState, run, tell
+
+_ALGORITHMS = {AHPSOConfig: ahpso, PSOConfig: pso}
+
+
+def _algorithm(cfg):
+    try:
+        return _ALGORITHMS[type(cfg)]
+    except KeyError:
+        raise TypeError(f"config must be AHPSOConfig or PSOConfig, got {type(cfg).__name__}") from None
+
+
+def run_population(evaluate: Callable, x0: jax.Array, key, cfg):
+    """Run a swarm from flat `x0` [D]; `evaluate(key, positions [P, D]) -> fitness [P]`.
+
+    Returns (final SwarmState, history dict of [iterations] arrays).
+    """
+    algo = _algorithm(cfg)
+    k_init, k_run = jax.random.split(key)
+    state = algo.init(k_init, x0, cfg)
+    return run(evaluate, lambda k, s: algo.move(k, s, cfg), state, k_run, cfg.iterations)
+
+
+def minimize(fitness_fn: Callable, x0, key, cfg=AHPSOConfig()):
+    """Minimise `fitness_fn` over pytrees shaped like `x0`, in one `lax.scan`.
+
+    Returns (best pytree, best fitness, history). Jit with
+    `jax.jit(minimize, static_argnums=(0, 3))`; vmap over `key` (and `x0`) for
+    many independent swarms.
+    """
+    flat0, unravel = ravel_pytree(x0)
+    evaluate = lambda _, positions: jax.vmap(lambda x: fitness_fn(unravel(x)))(positions)
+    final, history = run_population(evaluate, flat0, key, cfg)
+    return unravel(final.gbest), final.gbest_fitness, history
+
+
+__all__ = ["AHPSOConfig", "PSOConfig", "SwarmState", "ahpso", "pso", "minimize", "run_population", "tell", "run"]

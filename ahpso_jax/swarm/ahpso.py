@@ -1,0 +1,191 @@
+"""AHPSO, the adaptive hierarchical particle swarm (paper section 3, eq 6-21).
+
+One `move` per iteration, after `tell` has recorded the fitness of the current
+positions (see `state.py` for the protocol):
+
+1. Schedules (eq 8-10): w, c1 fall and c2 rises linearly in t / T, where t is
+   the number of evaluations so far (1..T): the last move uses w_min, c1_min, c2_max.
+2. Sort by current fitness (ascending, f minimised) into GP (best 20%), CP
+   (middle 60%) and BP (worst 20%), each group at least one particle
+   (`group_sizes`).
+3. GP (eq 15 / eq 6): compare with a uniformly drawn other GP particle; if
+   strictly better, v = w v + c2 (x_i - x_peer) (eq 15: keep moving away from
+   the worse peer); otherwise the canonical update of eq 6. With a single GP
+   particle there is no peer: eq 6.
+4. CP (eq 17-19): v_d = w v_d + c1 r1_d (p_d - x_d) + c2 r2_d (m_d - x_d), where
+   the crossover particle m takes each dimension from an elite particle's
+   position with probability 1/2 and otherwise from a GP particle's (eq 19).
+   Elite (EP), the paper's "consistent fitness improvement", made precise: a
+   particle whose pbest improved in each of its last `elite_streak` tells. Each
+   CP particle draws one EP partner and one GP partner uniformly. If EP is
+   empty, m is the GP partner (eq 19 with the GP side only).
+5. BP (eq 11-14): v = w v + c2 (x_j - x_i) with j a GP particle drawn with the
+   rank weights W_j = exp(-(rank_j - 1) / (2 alpha)) / sqrt(2 pi alpha), rho_j
+   = W_j / sum W (alpha = |GP|, rank 1 = best).
+6. Bounds: velocities clipped to [-v_max, v_max], then positions to [x_min,
+   x_max] (eq 6's bounds; Table 1 gives none, so the defaults are unbounded and
+   the benchmarks and the hybrid set their own).
+7. Mutation (eq 20-21): when the stagnation counter (consecutive tells without
+   a gbest improvement) reaches K = `stagnation_limit`, every particle's
+   *position* gets sigma * Cauchy(0, 1) noise per dimension and the counter
+   restarts. Eq 21 writes the mutation on p_i (pbest), but a pbest that was
+   never evaluated would break "pbest is the best seen"; mutated positions are
+   evaluated at the next tell like any other move. Particle 0 is not exempt.
+
+r1, r2 are drawn per particle and dimension (eq 17's v_id notation). Eq 13 and
+15 have no random factor and get none.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from ahpso_jax.swarm import state as swarm_state
+from ahpso_jax.swarm.state import SwarmState
+
+
+@dataclasses.dataclass(frozen=True)
+class AHPSOConfig:
+    """Table 1 defaults. Hashable, so it can be a static argument of `jax.jit`."""
+
+    num_particles: int = 20
+    iterations: int = 20  # T: evaluations of the whole swarm per run
+    w_max: float = 0.9
+    w_min: float = 0.4
+    c1_max: float = 2.5
+    c1_min: float = 0.5
+    c2_min: float = 0.5
+    c2_max: float = 2.5
+    sigma: float = 0.1  # Cauchy mutation scale (eq 21)
+    stagnation_limit: int = 5  # K: not given by the paper
+    elite_streak: int = 2  # pbest improved in each of the last k tells -> elite (EP)
+    init_scale: float = 0.1  # particles 1.. start at x0 + init_scale * N(0, 1)
+    v_max: float = math.inf
+    x_min: float = -math.inf
+    x_max: float = math.inf
+
+    def __post_init__(self):
+        if self.num_particles < 3:
+            raise ValueError(f"num_particles={self.num_particles}: AHPSO needs >= 3 (one per group)")
+        if self.iterations < 1:
+            raise ValueError(f"iterations={self.iterations} must be >= 1")
+        if self.stagnation_limit < 1 or self.elite_streak < 1:
+            raise ValueError("stagnation_limit and elite_streak must be >= 1")
+
+
+def group_sizes(num_particles: int) -> tuple[int, int, int]:
+    """(|GP|, |CP|, |BP|): 20% / 60% / 20% rounded half up, each at least 1."""
+    if num_particles < 3:
+        raise ValueError(f"num_particles={num_particles}: need >= 3 for three groups")
+    n_outer = max(1, int(math.floor(0.2 * num_particles + 0.5)))  # |GP| = |BP|
+    return n_outer, num_particles - 2 * n_outer, n_outer  # |CP| >= 1 for any P >= 3
+
+
+def schedules(t, cfg: AHPSOConfig):
+    """Eq 8-10 at iteration t of T = cfg.iterations."""
+    frac = t / cfg.iterations
+    w = cfg.w_max - (cfg.w_max - cfg.w_min) * frac
+    c1 = cfg.c1_max - (cfg.c1_max - cfg.c1_min) * frac
+    c2 = cfg.c2_min + (cfg.c2_max - cfg.c2_min) * frac
+    return w, c1, c2
+
+
+def rank_weights(n_gp: int) -> jax.Array:
+    """Eq 11-12: selection probabilities of GP ranks 1..alpha (best first)."""
+    rank = jnp.arange(1, n_gp + 1)
+    w = jnp.exp(-(rank - 1) / (2.0 * n_gp)) / jnp.sqrt(2.0 * jnp.pi * n_gp)
+    return w / w.sum()
+
+
+@struct.dataclass
+class Draws:
+    """Every random choice of one AHPSO move, so a move can be checked by hand."""
+
+    r1: jax.Array  # [P, D] uniform
+    r2: jax.Array  # [P, D] uniform
+    gp_peer: jax.Array  # [P] int: slot (rank - 1) in GP of each GP particle's peer, != its own
+    cp_gp: jax.Array  # [P] int: GP slot of each CP particle's GP partner
+    cp_ep: jax.Array  # [P] int: particle index of each CP particle's EP partner (when EP is non-empty)
+    cross: jax.Array  # [P, D] bool: eq 19's r > 0.5 (take the EP side)
+    bp_gp: jax.Array  # [P] int: GP slot each BP particle learns from (eq 11-12 weights)
+    cauchy: jax.Array  # [P, D] standard Cauchy
+
+
+def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
+    P, D = state.positions.shape
+    n_gp, _, _ = group_sizes(P)
+    ks = jax.random.split(key, 8)
+    order = jnp.argsort(state.fitness)
+    own_slot = jnp.argsort(order)  # a particle's rank - 1 (its GP slot if it is in GP)
+    if n_gp > 1:  # uniform over the other n_gp - 1 slots
+        offset = jax.random.randint(ks[2], (P,), 1, n_gp)
+        gp_peer = (own_slot + offset) % n_gp
+    else:
+        gp_peer = jnp.zeros((P,), jnp.int32)
+    elite = state.improve_streak >= cfg.elite_streak
+    ep_logits = jnp.where(elite, 0.0, -jnp.inf)
+    ep_logits = jnp.where(elite.any(), ep_logits, 0.0)  # unused when EP is empty; keep it finite
+    return Draws(
+        r1=jax.random.uniform(ks[0], (P, D)),
+        r2=jax.random.uniform(ks[1], (P, D)),
+        gp_peer=gp_peer,
+        cp_gp=jax.random.randint(ks[3], (P,), 0, n_gp),
+        cp_ep=jax.random.categorical(ks[4], ep_logits, shape=(P,)),
+        cross=jax.random.uniform(ks[5], (P, D)) > 0.5,
+        bp_gp=jax.random.categorical(ks[6], jnp.log(rank_weights(n_gp)), shape=(P,)),
+        cauchy=jax.random.cauchy(ks[7], (P, D)),
+    )
+
+
+def velocities(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> jax.Array:
+    """The hierarchical velocity update (eq 6, 13, 15, 17, 19), before clipping."""
+    P, _ = state.positions.shape
+    n_gp, _, n_bp = group_sizes(P)
+    w, c1, c2 = schedules(state.iteration, cfg)
+    x, v, p, f = state.positions, state.velocities, state.pbest, state.fitness
+    order = jnp.argsort(f)  # GP slots: order[0] is the best particle
+    rank0 = jnp.argsort(order)
+    in_gp = rank0 < n_gp
+    in_bp = rank0 >= P - n_bp
+
+    canonical = w * v + c1 * d.r1 * (p - x) + c2 * d.r2 * (state.gbest[None] - x)  # eq 6
+    peer = order[d.gp_peer]
+    better = (f < f[peer]) & (n_gp > 1)
+    v_gp = jnp.where(better[:, None], w * v + c2 * (x - x[peer]), canonical)  # eq 15 or eq 6
+
+    gp_side = x[order[d.cp_gp]]
+    ep_side = x[d.cp_ep]
+    has_ep = (state.improve_streak >= cfg.elite_streak).any()
+    m = jnp.where(d.cross & has_ep, ep_side, gp_side)  # eq 19
+    v_cp = w * v + c1 * d.r1 * (p - x) + c2 * d.r2 * (m - x)  # eq 17
+
+    v_bp = w * v + c2 * (x[order[d.bp_gp]] - x)  # eq 13
+
+    return jnp.where(in_gp[:, None], v_gp, jnp.where(in_bp[:, None], v_bp, v_cp))
+
+
+def move_with(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> SwarmState:
+    """One AHPSO move with given random draws (eq 6-21); see the module docstring."""
+    x, v = swarm_state.clip_motion(state.positions, velocities(state, d, cfg), cfg.v_max, cfg.x_min, cfg.x_max)
+    mutate = state.stagnation >= cfg.stagnation_limit
+    x = jnp.where(mutate, jnp.clip(x + cfg.sigma * d.cauchy, cfg.x_min, cfg.x_max), x)  # eq 21, on positions
+    return state.replace(positions=x, velocities=v, mutated=mutate,
+                         stagnation=jnp.where(mutate, 0, state.stagnation))
+
+
+def move(key, state: SwarmState, cfg: AHPSOConfig) -> SwarmState:
+    return move_with(state, draw(key, state, cfg), cfg)
+
+
+def init(key, x0, cfg: AHPSOConfig = AHPSOConfig()) -> SwarmState:
+    return swarm_state.init(key, x0, cfg.num_particles, cfg.init_scale)
+
+
+def step(key, state: SwarmState, fitness, cfg: AHPSOConfig = AHPSOConfig()) -> SwarmState:
+    """tell(fitness of the current positions), then move."""
+    return move(key, swarm_state.tell(state, fitness), cfg)

@@ -1,0 +1,115 @@
+"""The swarm's state and the parts AHPSO and plain PSO share: init, tell, run.
+
+A swarm works on flat vectors (`jax.flatten_util.ravel_pytree` of any pytree);
+`minimize` converts back. Positions, velocities and personal bests are arrays
+`[num_particles, D]`; everything is a pure function of explicit state, so a
+whole swarm jits and many swarms vmap (one per seed).
+
+Protocol (evosax-style, one evaluation per iteration):
+
+    state = init(key, x0, cfg)              # particle 0 is x0 exactly
+    for each iteration:
+        state = tell(state, fitness(state.positions))   # pbest, gbest, stagnation
+        state = move(key, state, cfg)                     # the optimiser's update
+
+so `iterations` swarm iterations cost `iterations * num_particles` fitness
+evaluations. Fitness is minimised; NaN counts as +inf.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass
+class SwarmState:
+    positions: jax.Array  # [P, D]
+    velocities: jax.Array  # [P, D]
+    fitness: jax.Array  # [P] fitness of `positions` (after tell); +inf before the first
+    pbest: jax.Array  # [P, D]
+    pbest_fitness: jax.Array  # [P]
+    gbest: jax.Array  # [D]
+    gbest_fitness: jax.Array  # []
+    improve_streak: jax.Array  # [P] int: consecutive tells in which the particle's pbest improved
+    stagnation: jax.Array  # [] int: consecutive tells without a gbest improvement
+    iteration: jax.Array  # [] int: tells so far
+    mutated: jax.Array  # [] bool: whether the last move applied the Cauchy mutation
+
+
+def init(key, x0: jax.Array, num_particles: int, init_scale: float) -> SwarmState:
+    """Particle 0 is `x0` exactly; the others are `x0 + init_scale * N(0, 1)`. Velocities start at 0."""
+    x0 = jnp.asarray(x0, jnp.float32)
+    noise = init_scale * jax.random.normal(key, (num_particles, x0.shape[0]))
+    positions = x0[None] + noise.at[0].set(0.0)
+    inf = jnp.full((num_particles,), jnp.inf)
+    return SwarmState(
+        positions=positions,
+        velocities=jnp.zeros_like(positions),
+        fitness=inf,
+        pbest=positions,
+        pbest_fitness=inf,
+        gbest=x0,
+        gbest_fitness=jnp.asarray(jnp.inf),
+        improve_streak=jnp.zeros((num_particles,), jnp.int32),
+        stagnation=jnp.zeros((), jnp.int32),
+        iteration=jnp.zeros((), jnp.int32),
+        mutated=jnp.zeros((), bool),
+    )
+
+
+def tell(state: SwarmState, fitness: jax.Array) -> SwarmState:
+    """Record the fitness of the current positions: pbest, gbest and the counters (Algorithm 1).
+
+    A pbest is replaced only on strict improvement, so pbest fitness never gets
+    worse and gbest is always the best pbest.
+    """
+    fitness = jnp.where(jnp.isnan(fitness), jnp.inf, fitness)
+    improved = fitness < state.pbest_fitness
+    pbest = jnp.where(improved[:, None], state.positions, state.pbest)
+    pbest_fitness = jnp.where(improved, fitness, state.pbest_fitness)
+    best = jnp.argmin(pbest_fitness)
+    g_improved = pbest_fitness[best] < state.gbest_fitness
+    return state.replace(
+        fitness=fitness,
+        pbest=pbest,
+        pbest_fitness=pbest_fitness,
+        gbest=jnp.where(g_improved, pbest[best], state.gbest),
+        gbest_fitness=jnp.where(g_improved, pbest_fitness[best], state.gbest_fitness),
+        improve_streak=jnp.where(improved, state.improve_streak + 1, 0),
+        stagnation=jnp.where(g_improved, 0, state.stagnation + 1),
+        iteration=state.iteration + 1,
+    )
+
+
+def clip_motion(positions, velocities, v_max: float, x_min: float, x_max: float):
+    """Velocity clamp to [-v_max, v_max] (eq 6's [v_min, v_max]), then position clamp (eq 7's [x_min, x_max])."""
+    velocities = jnp.clip(velocities, -v_max, v_max)
+    return jnp.clip(positions + velocities, x_min, x_max), velocities
+
+
+def run(evaluate: Callable, move: Callable, state: SwarmState, key, iterations: int):
+    """`iterations` rounds of evaluate -> tell -> move in one `lax.scan`.
+
+    `evaluate(key, positions [P, D]) -> fitness [P]`; `move(key, state) -> state`.
+    Returns the final state and a per-iteration history. A move never touches
+    pbest or gbest, so the final gbest is that of the last tell; the final
+    positions have moved once more and were not evaluated.
+    """
+
+    def body(state, key):
+        k_eval, k_move = jax.random.split(key)
+        state = tell(state, evaluate(k_eval, state.positions))
+        history = {
+            "gbest_fitness": state.gbest_fitness,
+            "mean_fitness": jnp.mean(jnp.where(jnp.isfinite(state.fitness), state.fitness, jnp.nan)),
+            "stagnation": state.stagnation,
+        }
+        moved = move(k_move, state)
+        history["mutated"] = moved.mutated
+        return moved, history
+
+    return jax.lax.scan(body, state, jax.random.split(key, iterations))

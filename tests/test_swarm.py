@@ -1,0 +1,190 @@
+"""AHPSO and plain PSO: the equations, the invariants, and convergence."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ahpso_jax import swarm
+from ahpso_jax.swarm import ahpso, pso
+from ahpso_jax.swarm.state import tell
+
+BOUNDED = dict(x_min=-5.0, x_max=5.0, v_max=1.0, init_scale=2.0)
+
+
+def rastrigin(x):
+    return 10.0 * x.size + jnp.sum(x**2 - 10.0 * jnp.cos(2 * jnp.pi * x))
+
+
+def sphere(x):
+    return jnp.sum(x**2)
+
+
+def test_schedules_hit_their_end_points():
+    cfg = ahpso.AHPSOConfig(iterations=20)
+    assert ahpso.schedules(0, cfg) == pytest.approx((0.9, 2.5, 0.5))
+    assert ahpso.schedules(20, cfg) == pytest.approx((0.4, 0.5, 2.5))
+    assert ahpso.schedules(10, cfg) == pytest.approx((0.65, 1.5, 1.5))
+
+
+@pytest.mark.parametrize("p, sizes", [(5, (1, 3, 1)), (20, (4, 12, 4)), (21, (4, 13, 4)), (100, (20, 60, 20))])
+def test_group_sizes(p, sizes):
+    assert ahpso.group_sizes(p) == sizes
+
+
+def test_every_group_has_a_particle_for_any_size():
+    for p in range(3, 201):
+        g, c, b = ahpso.group_sizes(p)
+        assert min(g, c, b) >= 1 and g + c + b == p
+    with pytest.raises(ValueError, match="num_particles"):
+        ahpso.AHPSOConfig(num_particles=2)
+
+
+def test_rank_weights_eq_11_12():
+    w = np.exp(-np.arange(4) / 8.0)
+    np.testing.assert_allclose(ahpso.rank_weights(4), w / w.sum(), rtol=1e-6)
+
+
+@pytest.mark.parametrize("cfg", [ahpso.AHPSOConfig(iterations=60, **BOUNDED), pso.PSOConfig(iterations=60, **BOUNDED)])
+def test_pbest_never_worse_and_gbest_is_best_pbest(cfg):
+    algo = ahpso if isinstance(cfg, ahpso.AHPSOConfig) else pso
+    state = algo.init(jax.random.PRNGKey(0), jnp.full((6,), 3.0), cfg)
+    fit = jax.jit(jax.vmap(rastrigin))
+    step = jax.jit(functools.partial(algo.step, cfg=cfg))
+    previous_pbest, previous_gbest = np.full(cfg.num_particles, np.inf), np.inf
+    for t in range(cfg.iterations):
+        f = fit(state.positions)
+        told = tell(state, f)
+        pb = np.asarray(told.pbest_fitness)
+        assert (pb <= previous_pbest).all()
+        assert float(told.gbest_fitness) == pb.min() <= previous_gbest
+        np.testing.assert_allclose(fit(told.pbest), pb, rtol=1e-5)  # pbest fitness is the fitness of pbest
+        np.testing.assert_allclose(rastrigin(told.gbest), told.gbest_fitness, rtol=1e-5)
+        previous_pbest, previous_gbest = pb, float(told.gbest_fitness)
+        state = step(jax.random.PRNGKey(t + 1), state, f)
+    _, _, history = swarm.minimize(rastrigin, jnp.full((6,), 3.0), jax.random.PRNGKey(0), cfg)
+    assert (np.diff(np.asarray(history["gbest_fitness"])) <= 0).all()
+
+
+def test_mutation_fires_exactly_when_stagnation_reaches_k():
+    cfg = ahpso.AHPSOConfig(iterations=20, stagnation_limit=4)
+    _, _, history = swarm.minimize(lambda x: jnp.float32(1.0), jnp.zeros(3), jax.random.PRNGKey(0), cfg)
+    # tell 0 improves (inf -> 1): stagnation 0; then 1, 2, 3, 4 -> mutate and restart; 1, 2, 3, 4 -> mutate ...
+    np.testing.assert_array_equal(history["stagnation"][:6], [0, 1, 2, 3, 4, 1])
+    expected = np.zeros(20, bool)
+    expected[[4, 8, 12, 16]] = True
+    np.testing.assert_array_equal(history["mutated"], expected)
+
+
+def test_mutation_adds_sigma_cauchy_to_positions():
+    cfg = ahpso.AHPSOConfig(num_particles=5, stagnation_limit=1, sigma=0.1)
+    state = ahpso.init(jax.random.PRNGKey(0), jnp.zeros(2), cfg)
+    state = tell(tell(state, jnp.arange(5.0)), jnp.arange(5.0))  # second tell: no improvement -> stagnation 1
+    d = ahpso.draw(jax.random.PRNGKey(1), state, cfg)
+    moved = ahpso.move_with(state, d, cfg)
+    unmutated = state.positions + ahpso.velocities(state, d, cfg)
+    np.testing.assert_allclose(moved.positions, unmutated + 0.1 * d.cauchy, rtol=1e-6)
+    assert bool(moved.mutated) and int(moved.stagnation) == 0
+
+
+@pytest.mark.parametrize("algo, cfg", [(ahpso, ahpso.AHPSOConfig(**BOUNDED)), (pso, pso.PSOConfig(**BOUNDED))])
+def test_jitted_and_eager_steps_agree(algo, cfg):
+    state = algo.init(jax.random.PRNGKey(0), jnp.full((7,), 2.5), cfg)
+    jitted = jax.jit(algo.step, static_argnums=3)
+    eager_state = jit_state = state
+    for t in range(5):
+        key = jax.random.PRNGKey(t)
+        eager_state = algo.step(key, eager_state, jax.vmap(rastrigin)(eager_state.positions), cfg)
+        jit_state = jitted(key, jit_state, jax.vmap(rastrigin)(jit_state.positions), cfg)
+        for a, b in zip(jax.tree.leaves(eager_state), jax.tree.leaves(jit_state)):
+            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("cfg", [ahpso.AHPSOConfig(iterations=30, **BOUNDED), pso.PSOConfig(iterations=30, **BOUNDED)])
+def test_vmapped_swarms_equal_swarms_run_one_by_one(cfg):
+    x0 = {"w": jnp.full((3, 2), 2.5), "b": jnp.full((2,), 0.5)}
+    fitness = lambda p: rastrigin(p["w"]) + sphere(p["b"])
+    keys = jax.random.split(jax.random.PRNGKey(7), 3)
+    minimize = jax.jit(swarm.minimize, static_argnums=(0, 3))
+    batched = jax.vmap(lambda k: minimize(fitness, x0, k, cfg))(keys)
+    for i, key in enumerate(keys):
+        best, best_f, hist = minimize(fitness, x0, key, cfg)
+        assert best["w"].shape == (3, 2)  # pytree in, pytree out
+        np.testing.assert_allclose(best_f, batched[1][i], rtol=1e-5)
+        np.testing.assert_allclose(best["w"], batched[0]["w"][i], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(hist["gbest_fitness"], batched[2]["gbest_fitness"][i], rtol=1e-5)
+        again = minimize(fitness, x0, key, cfg)  # same key, same result
+        np.testing.assert_array_equal(best["w"], again[0]["w"])
+    assert not np.allclose(batched[2]["gbest_fitness"][0], batched[2]["gbest_fitness"][1])
+
+
+def test_each_group_moves_as_the_equations_say():
+    """One AHPSO move on f(x) = |x|^2 in 2-D, 10 particles (GP 2, CP 6, BP 2), fixed draws."""
+    cfg = ahpso.AHPSOConfig(num_particles=10, iterations=10)
+    P, D = 10, 2
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(P, D)).astype(np.float32)
+    v = rng.normal(size=(P, D)).astype(np.float32) * 0.1
+    p = (x + rng.normal(size=(P, D)) * 0.1).astype(np.float32)
+    f = (x**2).sum(1)
+    order = np.argsort(f)
+    streak = np.zeros(P, np.int32)
+    streak[order[5]] = 2  # the one elite particle (a CP member)
+    state = ahpso.init(jax.random.PRNGKey(0), jnp.zeros(D), cfg).replace(
+        positions=jnp.asarray(x), velocities=jnp.asarray(v), pbest=jnp.asarray(p), fitness=jnp.asarray(f),
+        pbest_fitness=jnp.asarray((p**2).sum(1)), gbest=jnp.asarray(p[np.argmin((p**2).sum(1))]),
+        improve_streak=jnp.asarray(streak), iteration=jnp.int32(3))
+    g = p[np.argmin((p**2).sum(1))]
+    d = ahpso.Draws(
+        r1=jnp.asarray(rng.random((P, D)), jnp.float32), r2=jnp.asarray(rng.random((P, D)), jnp.float32),
+        gp_peer=jnp.asarray(np.where(np.argsort(order) == 0, 1, 0), jnp.int32),  # the two GP particles pair up
+        cp_gp=jnp.asarray(rng.integers(0, 2, P), jnp.int32), cp_ep=jnp.full((P,), order[5], jnp.int32),
+        cross=jnp.asarray(rng.random((P, D)) > 0.5), bp_gp=jnp.asarray(rng.integers(0, 2, P), jnp.int32),
+        cauchy=jnp.zeros((P, D)))
+    got = np.asarray(ahpso.velocities(state, d, cfg))
+    w, c1, c2 = 0.9 - 0.5 * 0.3, 2.5 - 2.0 * 0.3, 0.5 + 2.0 * 0.3
+    r1, r2 = np.asarray(d.r1), np.asarray(d.r2)
+    best, second = order[0], order[1]
+    # GP: the best particle beats its peer -> eq 15; the second does not -> eq 6
+    np.testing.assert_allclose(got[best], w * v[best] + c2 * (x[best] - x[second]), rtol=1e-5)
+    np.testing.assert_allclose(got[second], w * v[second] + c1 * r1[second] * (p[second] - x[second])
+                               + c2 * r2[second] * (g - x[second]), rtol=1e-5)
+    # CP: eq 17 with the crossover particle of eq 19 (elite = order[5])
+    for i in order[2:8]:
+        gp_partner = x[order[int(d.cp_gp[i])]]
+        m = np.where(np.asarray(d.cross[i]), x[order[5]], gp_partner)
+        want = w * v[i] + c1 * r1[i] * (p[i] - x[i]) + c2 * r2[i] * (m - x[i])
+        np.testing.assert_allclose(got[i], want, rtol=1e-5)
+    # BP: eq 13 towards the drawn GP particle
+    for i in order[8:]:
+        np.testing.assert_allclose(got[i], w * v[i] + c2 * (x[order[int(d.bp_gp[i])]] - x[i]), rtol=1e-5)
+    # with no elite particle, m is the GP partner
+    state_no_ep = state.replace(improve_streak=jnp.zeros(P, jnp.int32))
+    got = np.asarray(ahpso.velocities(state_no_ep, d, cfg))
+    i = order[3]
+    gp_partner = x[order[int(d.cp_gp[i])]]
+    np.testing.assert_allclose(got[i], w * v[i] + c1 * r1[i] * (p[i] - x[i]) + c2 * r2[i] * (gp_partner - x[i]),
+                               rtol=1e-5)
+
+
+def test_bp_draws_follow_the_rank_weights():
+    cfg = ahpso.AHPSOConfig(num_particles=20)
+    state = ahpso.init(jax.random.PRNGKey(0), jnp.zeros(2), cfg)
+    state = tell(state, jnp.arange(20.0))
+    draws = jax.vmap(lambda k: ahpso.draw(k, state, cfg).bp_gp)(jax.random.split(jax.random.PRNGKey(1), 4000))
+    freq = np.bincount(np.asarray(draws).ravel(), minlength=4) / draws.size
+    np.testing.assert_allclose(freq, ahpso.rank_weights(4), atol=0.01)
+
+
+@pytest.mark.parametrize("cfg, tolerance", [(ahpso.AHPSOConfig(iterations=300, **BOUNDED), 0.5),
+                                            (pso.PSOConfig(iterations=300, **BOUNDED), 1e-3)])
+def test_both_reach_near_zero_on_10d_sphere(cfg, tolerance):
+    """From f = 40 (x0 = 2 in every dimension). Plain PSO refines to ~0. AHPSO, as the paper
+    writes it, stalls near 0.1: its GP rule (eq 15) always pushes the best particle away from
+    its peer, and eq 13 with c2 > 2 overshoots, so the swarm keeps a spread of that size
+    (measured 0.06-0.25 after 300 to 3000 iterations). Stated, not tuned away."""
+    _, best_f, _ = jax.jit(swarm.minimize, static_argnums=(0, 3))(sphere, jnp.full((10,), 2.0),
+                                                                   jax.random.PRNGKey(0), cfg)
+    assert float(best_f) < tolerance, float(best_f)
