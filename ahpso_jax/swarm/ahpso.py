@@ -116,29 +116,38 @@ class Draws:
     cauchy: jax.Array  # [P, D] standard Cauchy
 
 
+def _inverse_cdf(probs: jax.Array, u: jax.Array) -> jax.Array:
+    """Indices drawn from `probs` [K] for uniforms `u` [...]."""
+    cdf = jnp.cumsum(probs)
+    return jnp.minimum(jnp.searchsorted(cdf, u * cdf[-1], side="right"), probs.shape[0] - 1).astype(jnp.int32)
+
+
 def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
+    """All of a move's randomness from one block of uniforms.
+
+    One generator call per iteration instead of eight: on CPU each call inside a
+    `lax.scan` is a rolled threefry loop whose fixed cost dominated the move.
+    """
     P, D = state.positions.shape
     n_gp, _, _ = group_sizes(P)
-    ks = jax.random.split(key, 8)
-    order = jnp.argsort(state.fitness)
-    own_slot = jnp.argsort(order)  # a particle's rank - 1 (its GP slot if it is in GP)
+    u = jax.random.uniform(key, (P, 4 * D + 4))
+    own_slot = jnp.argsort(jnp.argsort(state.fitness))  # rank - 1: a GP particle's own slot
     if n_gp > 1:  # uniform over the other n_gp - 1 slots
-        offset = jax.random.randint(ks[2], (P,), 1, n_gp)
-        gp_peer = (own_slot + offset) % n_gp
+        offset = 1 + jnp.minimum((u[:, 4 * D] * (n_gp - 1)).astype(jnp.int32), n_gp - 2)
+        gp_peer = ((own_slot + offset) % n_gp).astype(jnp.int32)
     else:
         gp_peer = jnp.zeros((P,), jnp.int32)
-    elite = state.improve_streak >= cfg.elite_streak
-    ep_logits = jnp.where(elite, 0.0, -jnp.inf)
-    ep_logits = jnp.where(elite.any(), ep_logits, 0.0)  # unused when EP is empty; keep it finite
+    elite = (state.improve_streak >= cfg.elite_streak).astype(jnp.float32)
+    elite = jnp.where(elite.sum() > 0, elite, 1.0)  # unused when EP is empty; keep the draw defined
     return Draws(
-        r1=jax.random.uniform(ks[0], (P, D)),
-        r2=jax.random.uniform(ks[1], (P, D)),
+        r1=u[:, :D],
+        r2=u[:, D:2 * D],
         gp_peer=gp_peer,
-        cp_gp=jax.random.randint(ks[3], (P,), 0, n_gp),
-        cp_ep=jax.random.categorical(ks[4], ep_logits, shape=(P,)),
-        cross=jax.random.uniform(ks[5], (P, D)) > 0.5,
-        bp_gp=jax.random.categorical(ks[6], jnp.log(rank_weights(n_gp)), shape=(P,)),
-        cauchy=jax.random.cauchy(ks[7], (P, D)),
+        cp_gp=jnp.minimum((u[:, 4 * D + 1] * n_gp).astype(jnp.int32), n_gp - 1),
+        cp_ep=_inverse_cdf(elite, u[:, 4 * D + 2]),
+        cross=u[:, 2 * D:3 * D] > 0.5,
+        bp_gp=_inverse_cdf(rank_weights(n_gp), u[:, 4 * D + 3]),
+        cauchy=jnp.tan(jnp.pi * (u[:, 3 * D:4 * D] - 0.5)),  # standard Cauchy by inversion
     )
 
 

@@ -100,8 +100,8 @@ def run(evaluate: Callable, move: Callable, state: SwarmState, key, iterations: 
     positions have moved once more and were not evaluated.
     """
 
-    def body(state, key):
-        k_eval, k_move = jax.random.split(key)
+    def body(state, keys):
+        k_eval, k_move = keys
         state = tell(state, evaluate(k_eval, state.positions))
         history = {
             "gbest_fitness": state.gbest_fitness,
@@ -112,4 +112,4 @@ def run(evaluate: Callable, move: Callable, state: SwarmState, key, iterations: 
         history["mutated"] = moved.mutated
         return moved, history
 
-    return jax.lax.scan(body, state, jax.random.split(key, iterations))
+    return jax.lax.scan(body, state, jax.random.split(key, (iterations, 2)))  # all keys in one batched split
