@@ -17,7 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from ahpso_jax.envs import ENV_NAMES
 
-ALGOS = ("ppo",)
+ALGOS = ("ahpso_ppo", "ppo")
 
 
 class ConfigError(ValueError):
@@ -48,9 +48,31 @@ class NetworkConfig:
 
 
 @dataclass
+class SwarmConfig:
+    """AHPSO-PPO's swarm phase (Table 1 defaults); `iterations=0` switches the swarm off."""
+
+    num_particles: int = 20
+    interval: int = 5  # PPO iterations between swarm phases
+    iterations: int = 20  # swarm iterations per phase (T)
+    w_max: float = 0.9
+    w_min: float = 0.4
+    c1_max: float = 2.5
+    c1_min: float = 0.5
+    c2_min: float = 0.5
+    c2_max: float = 2.5
+    sigma: float = 0.1  # Cauchy mutation scale (eq 21)
+    stagnation_limit: int = 5  # K (not in the paper)
+    elite_streak: int = 2  # EP: pbest improved in each of the last k iterations
+    init_scale: float = 0.05  # particles 1..: actor params + N(0, init_scale^2)
+    v_max: float = 0.05  # per-step velocity clamp, in parameter units
+    episodes: int = 1  # M: episodes per fitness evaluation
+    deterministic: bool = True  # fitness from the greedy / mean action
+
+
+@dataclass
 class Config:
     env: str = "cartpole"
-    algo: str = "ppo"
+    algo: str = "ahpso_ppo"
     seed: int = 0
     num_seeds: int = 1
     total_timesteps: int = 500_000  # env steps of the learner's own rollouts, per seed
@@ -60,6 +82,7 @@ class Config:
     progress: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
+    swarm: SwarmConfig = field(default_factory=SwarmConfig)
 
 
 def _env_defaults(env: str) -> DictConfig:
@@ -155,6 +178,19 @@ def validate(cfg) -> None:
     _require(0 <= p.gae_lambda <= 1, f"ppo.gae_lambda={p.gae_lambda} must be in [0, 1]")
     _require(p.clip_eps > 0, f"ppo.clip_eps={p.clip_eps} must be > 0")
     _require(p.max_grad_norm > 0, f"ppo.max_grad_norm={p.max_grad_norm} must be > 0")
+    s = cfg.swarm
+    _require(s.num_particles >= 3, f"swarm.num_particles={s.num_particles} must be >= 3 (AHPSO has three groups)")
+    _require(s.interval >= 1, f"swarm.interval={s.interval} must be >= 1")
+    _require(s.iterations >= 0, f"swarm.iterations={s.iterations} must be >= 0 (0 switches the swarm off)")
+    _require(s.episodes >= 1, f"swarm.episodes={s.episodes} must be >= 1")
+    for key in ("stagnation_limit", "elite_streak"):
+        _require(s[key] >= 1, f"swarm.{key}={s[key]} must be >= 1")
+    for key in ("init_scale", "v_max", "sigma"):
+        _require(s[key] >= 0, f"swarm.{key}={s[key]} must be >= 0")
+    if cfg.algo == "ahpso_ppo":
+        _require(cfg.total_timesteps >= batch * s.interval,
+                 f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * ppo.num_steps * swarm.interval"
+                 f" = {batch * s.interval} (one AHPSO-PPO cycle)")
     for key in ("actor_hidden", "critic_hidden"):
         widths = list(cfg.network[key])
         _require(all(w >= 1 for w in widths), f"network.{key}={widths} must be positive widths")
@@ -171,5 +207,5 @@ def from_container(data: dict) -> DictConfig:
     return cfg
 
 
-__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "load", "validate", "to_container",
+__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "load", "validate", "to_container",
            "from_container", "dataclasses"]

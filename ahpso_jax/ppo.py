@@ -1,6 +1,6 @@
 """PPO (paper section 2.2): rollout, GAE, the clipped loss (eq 4, 5), one iteration.
 
-`make_ppo(env, cfg)` returns `(init, iteration)`: `init(key) -> PPOState` and
+`make_ppo(env, cfg, num_iterations)` returns `(init, iteration)`: `init(key) -> PPOState` and
 `iteration(state) -> (state, metrics)`, pure functions for one seed, to be
 scanned over iterations and vmapped over seeds by the trainer (and reused as
 they are by the hybrid). One iteration = a rollout of `num_steps` x `num_envs`
@@ -56,26 +56,22 @@ def clipped_surrogate(ratio, advantages, clip_eps: float):
     return jnp.minimum(ratio * advantages, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * advantages)
 
 
-def num_iterations(cfg) -> int:
-    return cfg.total_timesteps // (cfg.ppo.num_envs * cfg.ppo.num_steps)
-
-
-def make_optimizer(cfg) -> optax.GradientTransformation:
+def make_optimizer(cfg, num_iterations: int) -> optax.GradientTransformation:
+    """Adam with global-norm clipping; the learning rate falls linearly to 0 over the run if `anneal_lr`."""
     p = cfg.ppo
     lr = p.lr
     if p.anneal_lr:
         updates_per_iteration = p.update_epochs * p.num_minibatches
-        n_iterations = num_iterations(cfg)
-        lr = lambda count: p.lr * (1.0 - (count // updates_per_iteration) / n_iterations)
+        lr = lambda count: p.lr * (1.0 - (count // updates_per_iteration) / num_iterations)
     return optax.chain(optax.clip_by_global_norm(p.max_grad_norm), optax.adam(lr, eps=1e-5))
 
 
-def make_ppo(env: Env, cfg):
+def make_ppo(env: Env, cfg, num_iterations: int):
     p = cfg.ppo
     actor = networks.make_actor(env, cfg.network)
     critic = networks.make_critic(cfg.network)
     discrete = env.discrete
-    optimizer = make_optimizer(cfg)
+    optimizer = make_optimizer(cfg, num_iterations)
     batch_size = p.num_envs * p.num_steps
     minibatch_size = batch_size // p.num_minibatches
 

@@ -12,24 +12,29 @@ from tqdm.auto import tqdm
 class Progress:
     """Callable for `make_train(progress=...)`: a tqdm bar and iteration timestamps.
 
-    The bar refreshes at most once a second (so a log file gets a line every
-    few seconds, not per iteration) and shows env steps/s and the mean return,
-    across seeds, of the episodes that ended in the latest iteration.
+    The bar counts the trainer's segments (PPO iterations, or AHPSO-PPO cycles),
+    refreshes at most once a second (so a log file gets a line every few
+    seconds, not per iteration) and shows env steps/s (all of them, the swarm's
+    included) and the mean return, across seeds, of the training episodes that
+    ended in the latest iteration.
     """
 
-    def __init__(self, num_iterations: int, steps_per_iteration: int, num_seeds: int, enabled: bool = True):
-        self.steps_per_iteration = steps_per_iteration * num_seeds
-        self.num_iterations = num_iterations
-        self.times = np.full(num_iterations, np.nan)
-        self.start = None
+    def __init__(self, enabled: bool = True):
         self.enabled = enabled
+        self.num_iterations = 0
+        self.times = np.zeros(0)
+        self.start = None
         self._bar = None
         self._last_return = np.nan
 
-    def begin(self) -> None:
+    def begin(self, num_segments: int, env_steps_per_segment: int, unit: str = "it") -> None:
+        """Start the clock; `env_steps_per_segment` counts every seed's steps (PPO's and the swarm's)."""
+        self.num_iterations = num_segments
+        self.steps_per_iteration = env_steps_per_segment
+        self.times = np.full(num_segments, np.nan)
         self.start = time.perf_counter()
         if self.enabled:
-            self._bar = tqdm(total=self.num_iterations, unit="it", file=sys.stderr, mininterval=1.0,
+            self._bar = tqdm(total=num_segments, unit=unit, file=sys.stderr, mininterval=1.0,
                              dynamic_ncols=True, desc="train")
 
     def __call__(self, iteration, return_mean) -> None:

@@ -65,25 +65,31 @@ def staged(run_dir: Path):
     stage.rename(run_dir)
 
 
-METRIC_COLUMNS = ("seed", "iteration", "env_steps", "wall_time_s", "return_mean", "episodes", "policy_loss",
-                  "value_loss", "entropy", "approx_kl", "clip_frac")
+SHARED_COLUMNS = ("env_steps", "env_steps_ppo", "env_steps_swarm", "wall_time_s")
+METRIC_COLUMNS = ("return_mean", "episodes", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
 
 
-def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], env_steps: np.ndarray, wall_times: np.ndarray):
-    """`metrics[name]` is `[iterations, seeds]`; empty cell where no episode ended."""
-    n_iter = len(env_steps)
+def _cell(value) -> str:
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.6g}" if np.isfinite(value) else ""
+    return str(int(value))
+
+
+def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], shared: dict) -> None:
+    """One row per (seed, iteration). `metrics[name]` is `[iterations, seeds]`; `shared[name]`
+    is `[iterations]`, the same for every seed. Empty cell: no value (no episode ended in that
+    iteration, or a swarm column on an iteration that had no swarm phase)."""
     extra = sorted(k for k in metrics if k not in METRIC_COLUMNS)
-    columns = list(METRIC_COLUMNS) + extra
+    columns = ["seed", "iteration", *SHARED_COLUMNS, *METRIC_COLUMNS, *extra]
+    n_iter = len(shared["env_steps"])
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(columns)
         for s, seed in enumerate(seeds):
             for i in range(n_iter):
-                row = {"seed": seed, "iteration": i, "env_steps": int(env_steps[i]), "wall_time_s": wall_times[i]}
-                row.update({k: np.asarray(v)[i, s] for k, v in metrics.items()})
-                w.writerow(["" if isinstance(row[c], float | np.floating) and not np.isfinite(row[c])
-                            else (f"{row[c]:.6g}" if isinstance(row[c], float | np.floating) else int(row[c]))
-                            for c in columns])
+                row = {"seed": seed, "iteration": i, **{k: v[i] for k, v in shared.items()},
+                       **{k: np.asarray(v)[i, s] for k, v in metrics.items()}}
+                w.writerow([_cell(row[c]) for c in columns])
 
 
 def write_summary(path: Path, summary: dict) -> None:
@@ -116,27 +122,30 @@ def forward_fill(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def plot_learning_curve(path: Path, returns: np.ndarray, title: str, x=None, xlabel: str = "PPO iteration") -> None:
-    """Mean return across seeds with a min-max band; `returns` is `[iterations, seeds]`."""
+def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: str) -> None:
+    """Mean training return across seeds (min-max band) against PPO iteration (the paper's axis),
+    total env steps (PPO's and the swarm's) and wall-clock. `returns` is `[iterations, seeds]`."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     r = forward_fill(returns)
-    x = np.arange(1, r.shape[0] + 1) if x is None else x
-    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=110)
     with warnings.catch_warnings():  # all-NaN rows before the first finished episode
         warnings.simplefilter("ignore", RuntimeWarning)
         mean, lo, hi = np.nanmean(r, 1), np.nanmin(r, 1), np.nanmax(r, 1)
-    ax.plot(x, mean, lw=1.5, label=f"mean of {r.shape[1]} seed(s)")
-    if r.shape[1] > 1:
-        ax.fill_between(x, lo, hi, alpha=0.25, label="min-max across seeds")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("episode return")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    axes_x = [(np.arange(1, r.shape[0] + 1), "PPO iteration"), (shared["env_steps"], "env steps (PPO + swarm)"),
+              (shared["wall_time_s"], "wall-clock (s)")]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), dpi=100, sharey=True)
+    for ax, (x, label) in zip(axes, axes_x):
+        ax.plot(x, mean, lw=1.5, label=f"mean of {r.shape[1]} seed(s)")
+        if r.shape[1] > 1:
+            ax.fill_between(x, lo, hi, alpha=0.25, label="min-max across seeds")
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("training episode return")
+    axes[0].legend(loc="lower right")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

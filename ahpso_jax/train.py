@@ -16,7 +16,7 @@ import numpy as np
 from ahpso_jax import config as config_lib
 from ahpso_jax import run_dir as run_dir_lib
 from ahpso_jax.progress import Progress
-from ahpso_jax.training import make_train, seed_keys, sizes
+from ahpso_jax.training import make_train, seed_keys
 
 
 def compiler_options() -> dict:
@@ -35,8 +35,7 @@ def run(cfg, run_dir: Path | None = None) -> dict:
     run_dir_lib.check_target(run_dir)
     t_start = time.perf_counter()
 
-    num_iterations, steps_per_iteration = sizes(cfg)
-    progress = Progress(num_iterations, steps_per_iteration, cfg.num_seeds, enabled=cfg.progress)
+    progress = Progress(enabled=cfg.progress)
     trainer = make_train(cfg, progress=progress)
     keys = seed_keys(cfg)
 
@@ -44,7 +43,8 @@ def run(cfg, run_dir: Path | None = None) -> dict:
     compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
     compile_time = time.perf_counter() - t0
 
-    progress.begin()
+    progress.begin(trainer.num_segments, trainer.env_steps_per_segment * cfg.num_seeds,
+                   unit="cycle" if cfg.algo == "ahpso_ppo" else "it")
     t0 = time.perf_counter()
     state, metrics, final_returns = jax.block_until_ready(compiled(keys))
     train_time = time.perf_counter() - t0
@@ -53,7 +53,17 @@ def run(cfg, run_dir: Path | None = None) -> dict:
     metrics = jax.tree.map(np.asarray, metrics)
     final_returns = np.asarray(final_returns)
     seeds = list(range(cfg.seed, cfg.seed + cfg.num_seeds))
-    env_steps = (np.arange(trainer.num_iterations) + 1) * trainer.steps_per_iteration
+    n = trainer.num_iterations
+    steps_ppo = (np.arange(n) + 1) * trainer.steps_per_iteration
+    phase_steps = metrics.pop("env_steps_swarm_phase", np.zeros((n, 1)))[:, 0]  # the same for every seed
+    steps_swarm = np.cumsum(phase_steps).astype(np.int64)
+    per_segment = n // trainer.num_segments
+    segment_times = progress.wall_times()
+    wall = np.interp((np.arange(n) + 1) / per_segment - 1, np.arange(-1, trainer.num_segments),
+                     np.concatenate([[0.0], segment_times]))  # linear within a segment
+    shared = {"env_steps": steps_ppo + steps_swarm, "env_steps_ppo": steps_ppo, "env_steps_swarm": steps_swarm,
+              "wall_time_s": wall}
+    total_ppo, total_swarm = int(steps_ppo[-1]), int(steps_swarm[-1])
     summary = {
         "env": cfg.env,
         "algo": cfg.algo,
@@ -62,23 +72,30 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         "final_return": [float(r) for r in final_returns.mean(axis=1)],
         "final_return_mean": float(final_returns.mean()),
         "eval_episodes": cfg.eval_episodes,
-        "iterations": trainer.num_iterations,
-        "env_steps_total": int(env_steps[-1]) * cfg.num_seeds,
-        "env_steps_per_seed": int(env_steps[-1]),
+        "iterations": n,
+        "env_steps_total": (total_ppo + total_swarm) * cfg.num_seeds,
+        "env_steps_ppo_total": total_ppo * cfg.num_seeds,
+        "env_steps_swarm_total": total_swarm * cfg.num_seeds,
+        "env_steps_per_seed": total_ppo + total_swarm,
         "compile_time_s": round(compile_time, 3),
         "train_time_s": round(train_time, 3),
-        "env_steps_per_s": round(int(env_steps[-1]) * cfg.num_seeds / train_time, 1),
+        "env_steps_per_s": round((total_ppo + total_swarm) * cfg.num_seeds / train_time, 1),
         "wall_time_s": None,
         "traces": len(trainer.traces),
         "jax_version": jax.__version__,
         "device": str(jax.devices()[0].platform),
     }
+    if "swarm_gain" in metrics and total_swarm:
+        gains = metrics["swarm_gain"][np.isfinite(metrics["swarm_gain"][:, 0])]
+        summary["swarm_phases"] = int(gains.shape[0])
+        summary["swarm_gain_mean"] = float(gains.mean())  # in return units, per phase, across seeds
+        summary["swarm_phases_that_improved"] = float((gains > 0).mean())
     with run_dir_lib.staged(run_dir) as stage:
         run_dir_lib.write_config(stage / "config.yaml", cfg)
-        run_dir_lib.write_metrics_csv(stage / "metrics.csv", metrics, seeds, env_steps, progress.wall_times())
-        run_dir_lib.plot_learning_curve(stage / "learning_curve.png", metrics["return_mean"],
+        run_dir_lib.write_metrics_csv(stage / "metrics.csv", metrics, seeds, shared)
+        run_dir_lib.plot_learning_curve(stage / "learning_curve.png", metrics["return_mean"], shared,
                                         title=f"{cfg.algo} on {cfg.env}")
-        run_dir_lib.save_params(stage / run_dir_lib.PARAMS_FILE, state.params)
+        run_dir_lib.save_params(stage / run_dir_lib.PARAMS_FILE, trainer.params_of(state))
         summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
         run_dir_lib.write_summary(stage / "summary.json", summary)
     summary["run_dir"] = str(run_dir)

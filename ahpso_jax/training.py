@@ -20,7 +20,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ahpso_jax import envs, networks, ppo
+from ahpso_jax import envs, hybrid, networks, ppo
 from ahpso_jax.evaluation import make_evaluate
 
 
@@ -34,35 +34,83 @@ class Trainer(NamedTuple):
     actor: networks.Actor
     num_iterations: int
     steps_per_iteration: int
+    num_segments: int  # outer-scan steps: iterations (ppo) or cycles (ahpso_ppo)
+    env_steps_per_segment: int  # PPO's and the swarm's, per seed
+    params_of: Callable  # state -> {"actor": ..., "critic": ...}
     traces: list  # one entry appended each time `train` is traced (compile-once check)
 
 
 def sizes(cfg) -> tuple[int, int]:
-    """(iterations, env steps per iteration per seed) of a run."""
-    return ppo.num_iterations(cfg), cfg.ppo.num_envs * cfg.ppo.num_steps
+    """(PPO iterations, env steps per PPO iteration per seed) of a run.
+
+    For `ahpso_ppo` the iterations are rounded down to whole cycles of
+    `swarm.interval` (the learning-rate schedule uses the same count).
+    """
+    steps = cfg.ppo.num_envs * cfg.ppo.num_steps
+    n = cfg.total_timesteps // steps
+    if cfg.algo == "ahpso_ppo":
+        n -= n % cfg.swarm.interval
+    return n, steps
 
 
 def make_env(cfg) -> envs.Env:
     return envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps)
 
 
-def make_train(cfg, progress: Callable | None = None) -> Trainer:
-    """Build the pure training function for `cfg` (algo `ppo`).
+def _segments(env, cfg, n_iterations):
+    """The algorithm as (init, segment, n_segments, actor_params): a segment is what one step of
+    the outer scan does, returning per-iteration metrics [iterations_per_segment].
 
-    `progress(iteration, return_mean_per_seed)` is called from the host after
-    every `max(1, iterations // 256)`-th iteration and the last, if given.
+    ppo: a segment is one iteration. ahpso_ppo: a cycle of `swarm.interval` iterations and a
+    swarm phase, whose metrics fill the cycle's last iteration (NaN on the others).
+    """
+    if cfg.algo == "ppo":
+        init, iteration = ppo.make_ppo(env, cfg, n_iterations)
+
+        def segment(state):
+            state, metrics = iteration(state)
+            return state, jax.tree.map(lambda x: x[None], metrics)
+
+        return init, segment, n_iterations, lambda state: state.params
+
+    interval = cfg.swarm.interval
+    init, cycle, _ = hybrid.make_hybrid(env, cfg, n_iterations)
+    swarm_steps = hybrid.swarm_env_steps_per_phase(env, cfg) if cfg.swarm.iterations > 0 else 0
+
+    def segment(state):
+        state, metrics, phase = cycle(state)
+        last = jnp.arange(interval) == interval - 1
+        for name, value in phase.items():
+            metrics[name] = jnp.where(last, value, jnp.nan)
+        metrics["env_steps_swarm_phase"] = jnp.where(last, swarm_steps, 0)
+        return state, metrics
+
+    return init, segment, n_iterations // interval, lambda state: state.ppo.params
+
+
+def make_train(cfg, progress: Callable | None = None) -> Trainer:
+    """Build the pure training function for `cfg`.
+
+    `progress(segment, return_mean_per_seed)` is called from the host after
+    every `max(1, segments // 256)`-th segment (a PPO iteration, or an AHPSO-PPO
+    cycle) and the last, if given.
     """
     env = make_env(cfg)
     actor = networks.make_actor(env, cfg.network)
-    init, iteration = ppo.make_ppo(env, cfg)
-    evaluate = make_evaluate(env, actor, deterministic=True)
     n_iterations, steps_per_iteration = sizes(cfg)
+    init, segment, n_segments, params_of = _segments(env, cfg, n_iterations)
+    per_segment = n_iterations // n_segments
+    swarm_steps = hybrid.swarm_env_steps_per_phase(env, cfg) if cfg.algo == "ahpso_ppo" and cfg.swarm.iterations else 0
+    evaluate = make_evaluate(env, actor, deterministic=True)
     # A host callback costs ~0.1 ms on this CPU: report at most ~256 times a run.
     # (`i` is the scan index, not batched over seeds, so this cond runs one branch.)
-    progress_every = max(1, n_iterations // PROGRESS_REPORTS)
+    progress_every = max(1, n_segments // PROGRESS_REPORTS)
 
     def finish(state, key):
-        return evaluate(state.params["actor"], key, cfg.eval_episodes)
+        return evaluate(params_of(state)["actor"], key, cfg.eval_episodes)
+
+    def flatten(metrics):  # [segments, per_segment, ...] -> [iterations, ...]
+        return jax.tree.map(lambda x: x.reshape((n_iterations,) + x.shape[2:]), metrics)
 
     traces = []
 
@@ -78,14 +126,17 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         state = over_seeds(init)(k_init)
 
         def body(state, i):
-            state, metrics = over_seeds(iteration)(state)
+            state, metrics = over_seeds(segment)(state)
+            if batched:  # [seeds, per_segment] -> [per_segment, seeds]
+                metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)
             if progress is not None:
-                report = ((i + 1) % progress_every == 0) | (i == n_iterations - 1)
-                jax.lax.cond(report, lambda: jax.debug.callback(progress, i, metrics["return_mean"], ordered=False),
-                             lambda: None)
+                report = ((i + 1) % progress_every == 0) | (i == n_segments - 1)
+                jax.lax.cond(report, lambda: jax.debug.callback(progress, i, metrics["return_mean"][-1],
+                                                                ordered=False), lambda: None)
             return state, metrics
 
-        state, metrics = jax.lax.scan(body, state, jnp.arange(n_iterations))
+        state, metrics = jax.lax.scan(body, state, jnp.arange(n_segments))
+        metrics = flatten(metrics)
         final = over_seeds(finish)(state, k_eval)
         if not batched:  # restore the seed axis: state [1, ...], metrics [I, 1], final [1, E]
             state, final = jax.tree.map(lambda x: x[None], (state, final))
@@ -94,10 +145,11 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)
-        state, metrics = jax.lax.scan(lambda s, _: iteration(s), init(k_init), None, n_iterations)
-        return state, metrics, finish(state, k_eval)
+        state, metrics = jax.lax.scan(lambda s, _: segment(s), init(k_init), None, n_segments)
+        return state, flatten(metrics), finish(state, k_eval)
 
-    return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, traces)
+    return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, n_segments,
+                   per_segment * steps_per_iteration + swarm_steps, params_of, traces)
 
 
 def seed_keys(cfg) -> jax.Array:

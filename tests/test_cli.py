@@ -8,7 +8,7 @@ import pytest
 
 import ahpso_jax
 
-TINY = ["env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2",
+TINY = ["algo=ppo", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2",
         "num_seeds=2"]
 
 
@@ -47,7 +47,7 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
 
 
 def test_continuous_policy_is_in_env_units(cli, tmp_path):
-    result = cli("env=inverted_pendulum", "total_timesteps=512", "ppo.num_envs=8", "ppo.num_steps=64",
+    result = cli("algo=ppo", "env=inverted_pendulum", "total_timesteps=512", "ppo.num_envs=8", "ppo.num_steps=64",
                  "eval_episodes=1", "max_episode_steps=20", "run_dir=ip", "progress=false")
     assert result.returncode == 0, result.stderr
     policy = ahpso_jax.load_policy(tmp_path / "ip")
@@ -59,7 +59,9 @@ def test_continuous_policy_is_in_env_units(cli, tmp_path):
     (["learning_rate=0.1"], "unknown key 'learning_rate'; valid: algo,"),
     (["ppo.learning_rate=0.1"], "unknown key 'ppo.learning_rate' under 'ppo'; valid: anneal_lr,"),
     (["env=pendulum"], "env='pendulum' is not an environment; valid: cartpole, cartpole_mjx, inverted_pendulum"),
-    (["algo=sac"], "algo='sac' is not an algorithm; valid: ppo"),
+    (["algo=sac"], "algo='sac' is not an algorithm; valid: ahpso_ppo, ppo"),
+    (["swarm.num_particles=2"], "swarm.num_particles=2 must be >= 3"),
+    (["swarm.iterations=-1"], "swarm.iterations=-1 must be >= 0"),
     (["seed=abc"], "seed: Value 'abc' of type 'str' could not be converted to Integer"),
     (["total_timesteps=0"], "total_timesteps=0 must be >="),
     (["total_timesteps=-100"], "total_timesteps=-100 must be >="),

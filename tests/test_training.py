@@ -6,7 +6,7 @@ import pytest
 
 from ahpso_jax import config, training
 
-TINY = ["env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2"]
+TINY = ["algo=ppo", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2"]
 
 
 def run_tiny(*overrides):
@@ -44,7 +44,7 @@ def test_traced_once_and_four_seeds_are_one_program():
 
 @pytest.mark.parametrize("name", ["cartpole_mjx", "inverted_pendulum"])
 def test_mjx_envs_train_as_one_program(name):
-    cfg = config.load([f"env={name}", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=16",
+    cfg = config.load(["algo=ppo", f"env={name}", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=16",
                        "eval_episodes=2", "max_episode_steps=50", "num_seeds=2"])
     trainer = training.make_train(cfg)
     _, metrics, final = jax.jit(trainer.train)(training.seed_keys(cfg))

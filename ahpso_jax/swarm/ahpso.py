@@ -117,9 +117,17 @@ class Draws:
 
 
 def _inverse_cdf(probs: jax.Array, u: jax.Array) -> jax.Array:
-    """Indices drawn from `probs` [K] for uniforms `u` [...]."""
+    """Indices drawn from `probs` [K] (K is small: a swarm's size) for uniforms `u` [...]."""
     cdf = jnp.cumsum(probs)
-    return jnp.minimum(jnp.searchsorted(cdf, u * cdf[-1], side="right"), probs.shape[0] - 1).astype(jnp.int32)
+    index = jnp.searchsorted(cdf, u * cdf[-1], side="right", method="compare_all")
+    return jnp.minimum(index, probs.shape[0] - 1).astype(jnp.int32)
+
+
+def sort_order(fitness: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(order, rank0): order[k] is the particle of rank k + 1 (best first); rank0[i] is particle i's rank - 1."""
+    order = jnp.argsort(fitness)
+    rank0 = jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
+    return order, rank0
 
 
 def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
@@ -131,7 +139,7 @@ def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
     P, D = state.positions.shape
     n_gp, _, _ = group_sizes(P)
     u = jax.random.uniform(key, (P, 4 * D + 4))
-    own_slot = jnp.argsort(jnp.argsort(state.fitness))  # rank - 1: a GP particle's own slot
+    _, own_slot = sort_order(state.fitness)  # rank - 1: a GP particle's own slot
     if n_gp > 1:  # uniform over the other n_gp - 1 slots
         offset = 1 + jnp.minimum((u[:, 4 * D] * (n_gp - 1)).astype(jnp.int32), n_gp - 2)
         gp_peer = ((own_slot + offset) % n_gp).astype(jnp.int32)
@@ -157,8 +165,7 @@ def velocities(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> jax.Array:
     n_gp, _, n_bp = group_sizes(P)
     w, c1, c2 = schedules(state.iteration, cfg)
     x, v, p, f = state.positions, state.velocities, state.pbest, state.fitness
-    order = jnp.argsort(f)  # GP slots: order[0] is the best particle
-    rank0 = jnp.argsort(order)
+    order, rank0 = sort_order(f)  # GP slots: order[0] is the best particle
     in_gp = rank0 < n_gp
     in_bp = rank0 >= P - n_bp
 

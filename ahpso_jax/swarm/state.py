@@ -107,6 +107,7 @@ def run(evaluate: Callable, move: Callable, state: SwarmState, key, iterations: 
             "gbest_fitness": state.gbest_fitness,
             "mean_fitness": jnp.mean(jnp.where(jnp.isfinite(state.fitness), state.fitness, jnp.nan)),
             "stagnation": state.stagnation,
+            "particle0_fitness": state.fitness[0],  # at iteration 0: the starting point x0 itself
         }
         moved = move(k_move, state)
         history["mutated"] = moved.mutated
