@@ -20,20 +20,26 @@ def make_evaluate(env: Env, actor, deterministic: bool = True):
 
     def evaluate(actor_params, key, num_episodes: int):
         k_reset, k_run = jax.random.split(key)
-        state = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
+        start = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
+        noise_size = env.num_actions if env.discrete else env.action_size
+        noise = None if deterministic else networks.action_noise(
+            k_run, (env.max_episode_steps, num_episodes), noise_size, env.discrete)
 
-        def step(carry, key):
+        def step(carry, noise):
             state, alive, total = carry
-            k_act, k_env = jax.random.split(key)
             out = actor.apply(actor_params, state.obs)
-            action = networks.mode(out, env.discrete) if deterministic else networks.sample(k_act, out, env.discrete)
-            state, so = jax.vmap(env.step)(jax.random.split(k_env, num_episodes), state, action)
+            action = networks.mode(out, env.discrete) if noise is None else networks.sample_with_noise(
+                noise, out, env.discrete)
+            # After its first end an episode is masked out, so it may restart from its own start
+            # state: no reset has to be drawn inside the loop.
+            state, so = jax.vmap(env.step_with_reset)(state, action, start)
             total = total + jnp.where(alive, so.reward, 0.0)
             alive = alive & ~so.done
             return (state, alive, total), None
 
-        init = (state, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)))
-        (_, _, total), _ = jax.lax.scan(step, init, jax.random.split(k_run, env.max_episode_steps))
+        init = (start, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)))
+        xs = noise if noise is not None else None
+        (_, _, total), _ = jax.lax.scan(step, init, xs, length=env.max_episode_steps)
         return total
 
     return evaluate
