@@ -58,7 +58,7 @@ def raw_env_throughput(name: str, num_envs: int, steps: int = 2000) -> float:
 
 def time_training(overrides: list[str]) -> dict:
     """Compile and run one training program in-process; time-to-threshold from its metrics."""
-    cfg = config.load(overrides + ["progress=false"])
+    cfg = config.load(["algo=ppo"] + overrides + ["progress=false"])
     times = {}
 
     def progress(i, _):
@@ -147,7 +147,7 @@ def main() -> None:
     if not args.quick:
         out["shell"] = {}
         for env in ("cartpole", "inverted_pendulum"):
-            wall, summary = shell_time([f"env={env}"])
+            wall, summary = shell_time([f"env={env}", "algo=ppo"])
             out["shell"][env] = {"wall_s": wall, "final_return": summary["final_return"],
                                  "compile_s": summary["compile_time_s"], "train_s": summary["train_time_s"]}
 
@@ -177,7 +177,7 @@ def render(out: dict) -> str:
         lines.append(f"| {label} | {r['threshold']} | {f(r['env_steps_to_threshold'])} | "
                      f"{f(r['train_s_to_threshold'])} | {f(r['compile_s'])} | {f(r['train_s'])} | {fr} |")
     if "shell" in out:
-        lines += ["", "| `python -m ahpso_jax.train env=...` from the shell | wall s (imports, compile, files) | final return |",
+        lines += ["", "| `python -m ahpso_jax.train algo=ppo env=...` from the shell | wall s (imports, compile, files) | final return |",
                   "|---|---|---|"]
         for env, r in out["shell"].items():
             lines.append(f"| {env} | {r['wall_s']:.1f} | {r['final_return'][0]:.0f} |")
