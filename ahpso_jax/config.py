@@ -196,10 +196,6 @@ def validate(cfg) -> None:
         _require(all(w >= 1 for w in widths), f"network.{key}={widths} must be positive widths")
 
 
-def to_container(cfg) -> dict:
-    return OmegaConf.to_container(cfg, resolve=True)
-
-
 def from_container(data: dict) -> DictConfig:
     """Rebuild a saved config (e.g. from a run directory), checked against the schema."""
     cfg = OmegaConf.merge(OmegaConf.structured(Config), data)
@@ -207,5 +203,5 @@ def from_container(data: dict) -> DictConfig:
     return cfg
 
 
-__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "load", "validate", "to_container",
-           "from_container", "dataclasses"]
+__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "load", "validate",
+           "from_container"]

@@ -38,8 +38,7 @@ def make_evaluate(env: Env, actor, deterministic: bool = True):
             return (state, alive, total), None
 
         init = (start, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)))
-        xs = noise if noise is not None else None
-        (_, _, total), _ = jax.lax.scan(step, init, xs, length=env.max_episode_steps)
+        (_, _, total), _ = jax.lax.scan(step, init, noise, length=env.max_episode_steps)
         return total
 
     return evaluate

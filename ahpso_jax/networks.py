@@ -85,12 +85,6 @@ def sample_with_noise(noise, out, discrete: bool):
     return mean + jnp.exp(log_std) * noise
 
 
-def sample(key, out, discrete: bool):
-    size = out.shape[-1] if discrete else out[0].shape[-1]
-    shape = out.shape[:-1] if discrete else out[0].shape[:-1]
-    return sample_with_noise(action_noise(key, shape, size, discrete), out, discrete)
-
-
 def log_prob(out, action, discrete: bool):
     if discrete:
         logp = jax.nn.log_softmax(out)

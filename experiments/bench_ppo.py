@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ahpso_jax import config, envs, training
+from ahpso_jax.run_dir import forward_fill
 from ahpso_jax.train import compiler_options
 
 RESULTS = Path(__file__).parent / "results"
@@ -82,12 +83,7 @@ def time_training(overrides: list[str]) -> dict:
 
 def first_pass(result: dict, threshold: float):
     """(env steps, seconds after start) when the mean training return across seeds first reached threshold."""
-    r = result["return_mean"]
-    filled = np.array(r, dtype=float)
-    for j in range(filled.shape[1]):  # forward-fill iterations with no finished episode
-        for i in range(1, filled.shape[0]):
-            if np.isnan(filled[i, j]):
-                filled[i, j] = filled[i - 1, j]
+    filled = forward_fill(result["return_mean"])  # iterations with no finished episode keep the last value
     mean = np.nanmean(filled, axis=1) if np.isfinite(filled).any() else filled[:, 0]
     hits = np.flatnonzero(mean >= threshold)
     if len(hits) == 0:
