@@ -17,7 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from ahpso_jax.envs import ENV_NAMES
 
-ALGOS = ("ahpso_ppo", "ppo")
+ALGOS = ("ahpso_ppo", "ppo", "ddpg")
 
 
 class ConfigError(ValueError):
@@ -70,6 +70,24 @@ class SwarmConfig:
 
 
 @dataclass
+class DDPGConfig:
+    """The DDPG baseline; an iteration spans the same env steps as a PPO iteration."""
+
+    num_envs: int = 4
+    updates_per_step: int = 4  # gradient updates per vector step of num_envs envs (4 x 4: one per transition)
+    batch_size: int = 128
+    buffer_size: int = 100_000
+    warmup_steps: int = 2_000  # uniform random actions, no updates, before this many env steps
+    noise: float = 0.1  # Gaussian exploration std, in [-1, 1] action units
+    gamma: float = 0.99
+    tau: float = 0.005  # Polyak factor of the target networks
+    actor_lr: float = 1.0e-3
+    critic_lr: float = 1.0e-3
+    actor_hidden: List[int] = field(default_factory=lambda: [64, 64])  # tanh (paper, section 5.2)
+    critic_hidden: List[int] = field(default_factory=lambda: [256, 256])  # relu
+
+
+@dataclass
 class Config:
     env: str = "cartpole"
     algo: str = "ahpso_ppo"
@@ -83,6 +101,7 @@ class Config:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
+    ddpg: DDPGConfig = field(default_factory=DDPGConfig)
 
 
 def _env_defaults(env: str) -> DictConfig:
@@ -191,6 +210,13 @@ def validate(cfg) -> None:
         _require(cfg.total_timesteps >= batch * s.interval,
                  f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * ppo.num_steps * swarm.interval"
                  f" = {batch * s.interval} (one AHPSO-PPO cycle)")
+    d = cfg.ddpg
+    for key in ("num_envs", "updates_per_step", "batch_size", "buffer_size"):
+        _require(d[key] >= 1, f"ddpg.{key}={d[key]} must be >= 1")
+    if cfg.algo == "ddpg":
+        _require(batch % d.num_envs == 0,
+                 f"ddpg.num_envs={d.num_envs} must divide ppo.num_envs * ppo.num_steps = {batch} (one iteration)")
+    _require(0 < d.tau <= 1, f"ddpg.tau={d.tau} must be in (0, 1]")
     for key in ("actor_hidden", "critic_hidden"):
         widths = list(cfg.network[key])
         _require(all(w >= 1 for w in widths), f"network.{key}={widths} must be positive widths")
@@ -203,5 +229,5 @@ def from_container(data: dict) -> DictConfig:
     return cfg
 
 
-__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "load", "validate",
+__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "DDPGConfig", "load", "validate",
            "from_container"]

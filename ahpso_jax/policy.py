@@ -9,8 +9,9 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from ahpso_jax import config as config_lib
-from ahpso_jax import networks, run_dir as run_dir_lib
-from ahpso_jax.training import make_env
+from ahpso_jax import networks
+from ahpso_jax import run_dir as run_dir_lib
+from ahpso_jax.training import make_env, make_policy_actor
 
 
 def load_policy(run_dir, seed_index: int = 0):
@@ -25,7 +26,7 @@ def load_policy(run_dir, seed_index: int = 0):
     run_dir = Path(run_dir)
     cfg = config_lib.from_container(OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml")))
     env = make_env(cfg)
-    actor = networks.make_actor(env, cfg.network)
+    actor = make_policy_actor(env, cfg)
     params = run_dir_lib.load_params(run_dir / run_dir_lib.PARAMS_FILE)["actor"]
     num_seeds = jax.tree.leaves(params)[0].shape[0]
     if not 0 <= seed_index < num_seeds:

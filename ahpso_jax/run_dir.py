@@ -79,8 +79,9 @@ def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], shared: dict)
     """One row per (seed, iteration). `metrics[name]` is `[iterations, seeds]`; `shared[name]`
     is `[iterations]`, the same for every seed. Empty cell: no value (no episode ended in that
     iteration, or a swarm column on an iteration that had no swarm phase)."""
+    known = [c for c in METRIC_COLUMNS if c in metrics]  # DDPG has no PPO losses
     extra = sorted(k for k in metrics if k not in METRIC_COLUMNS)
-    columns = ["seed", "iteration", *SHARED_COLUMNS, *METRIC_COLUMNS, *extra]
+    columns = ["seed", "iteration", *SHARED_COLUMNS, *known, *extra]
     n_iter = len(shared["env_steps"])
     with open(path, "w", newline="") as f:
         w = csv.writer(f)

@@ -20,7 +20,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ahpso_jax import envs, hybrid, networks, ppo
+from ahpso_jax import ddpg, envs, hybrid, networks, ppo
 from ahpso_jax.evaluation import make_evaluate
 
 
@@ -53,6 +53,11 @@ def sizes(cfg) -> tuple[int, int]:
     return n, steps
 
 
+def make_policy_actor(env, cfg):
+    """The actor module whose params the run saves: PPO's (also AHPSO-PPO's) or DDPG's."""
+    return ddpg.make_actor(env, cfg) if cfg.algo == "ddpg" else networks.make_actor(env, cfg.network)
+
+
 def make_env(cfg) -> envs.Env:
     return envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps)
 
@@ -64,8 +69,9 @@ def _segments(env, cfg, n_iterations):
     ppo: a segment is one iteration. ahpso_ppo: a cycle of `swarm.interval` iterations and a
     swarm phase, whose metrics fill the cycle's last iteration (NaN on the others).
     """
-    if cfg.algo == "ppo":
-        init, iteration = ppo.make_ppo(env, cfg, n_iterations)
+    if cfg.algo in ("ppo", "ddpg"):
+        make = ppo.make_ppo if cfg.algo == "ppo" else ddpg.make_ddpg
+        init, iteration = make(env, cfg, n_iterations)
 
         def segment(state):
             state, metrics = iteration(state)
@@ -96,7 +102,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     cycle) and the last, if given.
     """
     env = make_env(cfg)
-    actor = networks.make_actor(env, cfg.network)
+    actor = make_policy_actor(env, cfg)
     n_iterations, steps_per_iteration = sizes(cfg)
     init, segment, n_segments, params_of = _segments(env, cfg, n_iterations)
     per_segment = n_iterations // n_segments

@@ -59,7 +59,7 @@ def test_continuous_policy_is_in_env_units(cli, tmp_path):
     (["learning_rate=0.1"], "unknown key 'learning_rate'; valid: algo,"),
     (["ppo.learning_rate=0.1"], "unknown key 'ppo.learning_rate' under 'ppo'; valid: anneal_lr,"),
     (["env=pendulum"], "env='pendulum' is not an environment; valid: cartpole, cartpole_mjx, inverted_pendulum"),
-    (["algo=sac"], "algo='sac' is not an algorithm; valid: ahpso_ppo, ppo"),
+    (["algo=sac"], "algo='sac' is not an algorithm; valid: ahpso_ppo, ppo, ddpg"),
     (["swarm.num_particles=2"], "swarm.num_particles=2 must be >= 3"),
     (["swarm.iterations=-1"], "swarm.iterations=-1 must be >= 0"),
     (["seed=abc"], "seed: Value 'abc' of type 'str' could not be converted to Integer"),

@@ -1,0 +1,70 @@
+"""DDPG: replay buffer, Polyak averaging, the critic target, determinism, learning."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ahpso_jax import config, ddpg, training
+
+
+def test_buffer_insertion_wraps_and_sampling_sees_only_filled_slots():
+    buf = ddpg.buffer_init(5, obs_size=2, action_size=1)
+    add = lambda buf, start, n: ddpg.buffer_add(
+        buf, jnp.full((n, 2), 1.0) * jnp.arange(start, start + n)[:, None], jnp.zeros((n, 1)),
+        jnp.arange(start, start + n, dtype=jnp.float32), jnp.zeros((n, 2)), jnp.zeros(n))
+    buf = add(buf, 1, 3)  # rewards 1, 2, 3 in slots 0..2
+    assert int(buf.size) == 3 and int(buf.pos) == 3
+    rewards = ddpg.buffer_sample(buf, jax.random.PRNGKey(0), 1000)[2]
+    assert set(np.unique(np.asarray(rewards))) == {1.0, 2.0, 3.0}  # never an empty slot (reward 0)
+    buf = add(buf, 4, 4)  # rewards 4..7: slots 3, 4, then wrap to 0, 1
+    np.testing.assert_array_equal(buf.reward, [6.0, 7.0, 3.0, 4.0, 5.0])
+    assert int(buf.size) == 5 and int(buf.pos) == 2
+    batched = jax.vmap(lambda k: ddpg.buffer_sample(buf, k, 7))(jax.random.split(jax.random.PRNGKey(1), 3))
+    assert batched[0].shape == (3, 7, 2) and batched[2].shape == (3, 7)
+    bufs = jax.vmap(lambda _: ddpg.buffer_init(5, 2, 1))(jnp.arange(4))
+    assert bufs.obs.shape == (4, 5, 2)
+
+
+def test_polyak_against_hand_values():
+    target = {"w": jnp.array([1.0, 2.0])}
+    online = {"w": jnp.array([3.0, -2.0])}
+    np.testing.assert_allclose(ddpg.polyak(target, online, 0.25)["w"], [1.5, 1.0])
+
+
+def test_critic_target_stops_at_termination_and_bootstraps_through_truncation():
+    reward, next_q = jnp.array([1.0, 1.0]), jnp.array([10.0, 10.0])
+    terminated = jnp.array([1.0, 0.0])  # the second transition was truncated (time limit), not terminated
+    np.testing.assert_allclose(ddpg.critic_targets(reward, terminated, next_q, 0.9), [1.0, 10.0])
+
+
+TINY = ["algo=ddpg", "env=inverted_pendulum", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=64",
+        "ddpg.warmup_steps=256", "ddpg.batch_size=32", "eval_episodes=2", "max_episode_steps=50"]
+
+
+def test_same_seed_same_metrics():
+    cfg = config.load(TINY + ["num_seeds=2"])
+    trainer = training.make_train(cfg)
+    train = jax.jit(trainer.train)
+    a = jax.tree.map(np.asarray, train(training.seed_keys(cfg))[1])
+    b = jax.tree.map(np.asarray, jax.jit(training.make_train(cfg).train)(training.seed_keys(cfg))[1])
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert len(trainer.traces) == 1
+    assert np.isfinite(a["critic_loss"][-1]).all()
+    assert not np.array_equal(a["critic_loss"][:, 0], a["critic_loss"][:, 1])
+
+
+@pytest.mark.slow
+def test_ddpg_solves_inverted_pendulum(cli, tmp_path):
+    result = cli("algo=ddpg", "env=inverted_pendulum", "seed=0", "total_timesteps=40000", "run_dir=run",
+                 "progress=false")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["final_return"][0] >= 450, summary["final_return"]
+    import ahpso_jax
+
+    action = ahpso_jax.load_policy(tmp_path / "run")(np.zeros(4))
+    assert action.shape == (1,) and -3.0 <= float(action[0]) <= 3.0
