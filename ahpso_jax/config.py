@@ -84,7 +84,7 @@ class DDPGConfig:
     actor_lr: float = 1.0e-3
     critic_lr: float = 1.0e-3
     actor_hidden: List[int] = field(default_factory=lambda: [64, 64])  # tanh (paper, section 5.2)
-    critic_hidden: List[int] = field(default_factory=lambda: [256, 256])  # relu
+    critic_hidden: List[int] = field(default_factory=lambda: [64, 64])  # relu; [256, 256] learns no faster here at 4x the cost
 
 
 @dataclass

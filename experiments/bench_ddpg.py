@@ -16,17 +16,17 @@ from pathlib import Path
 from bench_ppo import first_pass, time_training
 
 RESULTS = Path(__file__).parent / "results"
-RUNS = [
-    ("inverted_pendulum", 450, ["total_timesteps=40000"]),
-    ("cartpole", 475, ["total_timesteps=100000"]),
+RUNS = [  # (env, threshold, DDPG's budget, seed counts)
+    ("inverted_pendulum", 450, ["total_timesteps=40000"], (1, 8)),
+    ("cartpole", 475, ["total_timesteps=60000"], (1,)),
 ]
 
 
 def main():
     rows = []
-    for env, threshold, extra in RUNS:
+    for env, threshold, extra, seed_counts in RUNS:
         for algo in ("ppo", "ddpg"):
-            for seeds in (1, 8):
+            for seeds in seed_counts:
                 overrides = [f"env={env}", f"algo={algo}", f"num_seeds={seeds}"] + (extra if algo == "ddpg" else [])
                 res = time_training(overrides)
                 steps, seconds = first_pass(res, threshold)
@@ -35,8 +35,8 @@ def main():
                              "compile_s": res["compile_s"], "train_s": res["train_s"],
                              "env_steps_per_seed": res["env_steps_per_seed"], "final_return": res["final_return"]})
                 print(rows[-1], flush=True)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_ddpg.json").write_text(json.dumps(rows, indent=2) + "\n")
+                RESULTS.mkdir(exist_ok=True)
+                (RESULTS / "bench_ddpg.json").write_text(json.dumps(rows, indent=2) + "\n")  # as it goes
     fmt = lambda x: "not reached" if x is None else (f"{x:,.0f}" if x >= 100 else f"{x:.2f}")
     lines = ["# DDPG beside PPO (mean training return across seeds; time = training seconds after compile)", "",
              "| env | algo | seeds | threshold | env steps to it | train s to it | compile s | train s (whole run) | final return |",
