@@ -29,6 +29,7 @@ key), so `swarm.iterations=0` trains exactly as `algo=ppo` (tested bit for bit).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax
@@ -50,12 +51,11 @@ class HybridState:
 
 
 def swarm_config(cfg) -> swarm.AHPSOConfig:
-    s = cfg.swarm
-    return swarm.AHPSOConfig(
-        num_particles=s.num_particles, iterations=max(1, s.iterations), w_max=s.w_max, w_min=s.w_min,
-        c1_max=s.c1_max, c1_min=s.c1_min, c2_min=s.c2_min, c2_max=s.c2_max, sigma=s.sigma,
-        stagnation_limit=s.stagnation_limit, elite_streak=s.elite_streak, init_scale=s.init_scale,
-        v_max=s.v_max)
+    """The optimiser's config from the CLI's `swarm.*` keys of the same names (bounds stay unbounded)."""
+    names = {f.name for f in dataclasses.fields(swarm.AHPSOConfig)} & set(cfg.swarm)
+    values = {name: cfg.swarm[name] for name in names}
+    values["iterations"] = max(1, values["iterations"])  # 0 switches the phase off; the config needs >= 1
+    return swarm.AHPSOConfig(**values)
 
 
 def split_log_std(actor_params) -> tuple[Any, Any]:
