@@ -41,6 +41,7 @@ from ahpso_jax import networks, ppo, swarm
 from ahpso_jax.envs import Env
 from ahpso_jax.evaluation import make_evaluate
 
+PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations")
 SWARM_KEY_SALT = 0x5A4B  # the swarm's stream: fold_in(seed key, salt); PPO's own split is unchanged
 
 
@@ -119,8 +120,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int):
             actor_params, phase_metrics, _, _ = phase(ppo_state.params["actor"], k_phase)
             ppo_state = ppo_state.replace(params={**ppo_state.params, "actor": actor_params})
         else:
-            phase_metrics = {k: jnp.float32(jnp.nan) for k in
-                             ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations")}
+            phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
         return HybridState(ppo_state, swarm_key), ppo_metrics, phase_metrics
 
     return init, cycle, phase
