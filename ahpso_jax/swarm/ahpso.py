@@ -113,7 +113,7 @@ class Draws:
     cp_ep: jax.Array  # [P] int: particle index of each CP particle's EP partner (when EP is non-empty)
     cross: jax.Array  # [P, D] bool: eq 19's r > 0.5 (take the EP side)
     bp_gp: jax.Array  # [P] int: GP slot each BP particle learns from (eq 11-12 weights)
-    cauchy: jax.Array  # [P, D] standard Cauchy
+    cauchy: jax.Array  # [P, D] standard Cauchy when this move mutates (eq 21), else zeros
 
 
 def _inverse_cdf(probs: jax.Array, u: jax.Array) -> jax.Array:
@@ -131,31 +131,41 @@ def sort_order(fitness: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
-    """All of a move's randomness from one block of uniforms.
+    """All of a move's randomness, in as few generator calls as it needs.
 
-    One generator call per iteration instead of eight: on CPU each call inside a
-    `lax.scan` is a rolled threefry loop whose fixed cost dominated the move.
+    Uniforms for r1, r2, eq 19's coin flips and the four per-particle choices
+    in one call; the Cauchy noise of eq 21 only when the mutation fires
+    (`lax.cond`; zeros otherwise, and unused). Inside a `lax.scan` on CPU each
+    generator call is paid every iteration. (Unpacking the coin flips from
+    single bits draws fewer numbers but cost more than it saved.)
     """
     P, D = state.positions.shape
     n_gp, _, _ = group_sizes(P)
-    u = jax.random.uniform(key, (P, 4 * D + 4))
+    k_uniform, k_cauchy = jax.random.split(swarm_state.move_key(key))
+    u = jax.random.uniform(k_uniform, (P, 3 * D + 4))
+    choice = u[:, 3 * D:]  # [P, 4]: GP peer, CP's GP partner, CP's EP partner, BP's GP teacher
     _, own_slot = sort_order(state.fitness)  # rank - 1: a GP particle's own slot
     if n_gp > 1:  # uniform over the other n_gp - 1 slots
-        offset = 1 + jnp.minimum((u[:, 4 * D] * (n_gp - 1)).astype(jnp.int32), n_gp - 2)
+        offset = 1 + jnp.minimum((choice[:, 0] * (n_gp - 1)).astype(jnp.int32), n_gp - 2)
         gp_peer = ((own_slot + offset) % n_gp).astype(jnp.int32)
     else:
         gp_peer = jnp.zeros((P,), jnp.int32)
     elite = (state.improve_streak >= cfg.elite_streak).astype(jnp.float32)
     elite = jnp.where(elite.sum() > 0, elite, 1.0)  # unused when EP is empty; keep the draw defined
+    cauchy = jax.lax.cond(
+        state.stagnation >= cfg.stagnation_limit,  # the same test as move_with's
+        lambda k: jnp.tan(jnp.pi * (jax.random.uniform(k, (P, D)) - 0.5)),  # standard Cauchy by inversion
+        lambda k: jnp.zeros((P, D)),
+        k_cauchy)
     return Draws(
         r1=u[:, :D],
         r2=u[:, D:2 * D],
         gp_peer=gp_peer,
-        cp_gp=jnp.minimum((u[:, 4 * D + 1] * n_gp).astype(jnp.int32), n_gp - 1),
-        cp_ep=_inverse_cdf(elite, u[:, 4 * D + 2]),
+        cp_gp=jnp.minimum((choice[:, 1] * n_gp).astype(jnp.int32), n_gp - 1),
+        cp_ep=_inverse_cdf(elite, choice[:, 2]),
         cross=u[:, 2 * D:3 * D] > 0.5,
-        bp_gp=_inverse_cdf(rank_weights(n_gp), u[:, 4 * D + 3]),
-        cauchy=jnp.tan(jnp.pi * (u[:, 3 * D:4 * D] - 0.5)),  # standard Cauchy by inversion
+        bp_gp=_inverse_cdf(rank_weights(n_gp), choice[:, 3]),
+        cauchy=cauchy,
     )
 
 

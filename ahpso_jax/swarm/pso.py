@@ -36,7 +36,7 @@ class PSOConfig:
 def move(key, state: SwarmState, cfg: PSOConfig) -> SwarmState:
     """Eq 6 (r1, r2 per particle and dimension), then eq 7 within the bounds."""
     x, v = state.positions, state.velocities
-    r1, r2 = jax.random.uniform(key, (2,) + x.shape)  # one generator call (see ahpso.draw)
+    r1, r2 = jax.random.uniform(swarm_state.move_key(key), (2,) + x.shape)  # one generator call (see ahpso.draw)
     v = cfg.w * v + cfg.c1 * r1 * (state.pbest - x) + cfg.c2 * r2 * (state.gbest[None] - x)
     x, v = swarm_state.clip_motion(x, v, cfg.v_max, cfg.x_min, cfg.x_max)
     return state.replace(positions=x, velocities=v)
