@@ -73,16 +73,20 @@ class SwarmConfig:
 class DDPGConfig:
     """The DDPG baseline; an iteration spans the same env steps as a PPO iteration."""
 
-    num_envs: int = 4
-    updates_per_step: int = 4  # gradient updates per vector step of num_envs envs (4 x 4: one per transition)
-    batch_size: int = 128
+    # 16 envs x 4 updates per vector step: one update per 4 transitions. Updates are DDPG's
+    # whole cost (compute-bound small matmuls on CPU), so this, a batch of 64 and a faster
+    # target (tau 0.02, lr 3e-3) reach 450 on the pendulum in ~1/3 the wall-clock of one
+    # update per transition at batch 128, in about the same env steps (experiments/bench_ddpg.py).
+    num_envs: int = 16
+    updates_per_step: int = 4  # gradient updates per vector step of num_envs envs
+    batch_size: int = 64
     buffer_size: int = 100_000
     warmup_steps: int = 2_000  # uniform random actions, no updates, before this many env steps
     noise: float = 0.1  # Gaussian exploration std, in [-1, 1] action units
     gamma: float = 0.99
-    tau: float = 0.005  # Polyak factor of the target networks
-    actor_lr: float = 1.0e-3
-    critic_lr: float = 1.0e-3
+    tau: float = 0.02  # Polyak factor of the target networks
+    actor_lr: float = 3.0e-3
+    critic_lr: float = 3.0e-3
     actor_hidden: List[int] = field(default_factory=lambda: [64, 64])  # tanh (paper, section 5.2)
     critic_hidden: List[int] = field(default_factory=lambda: [64, 64])  # relu; [256, 256] learns no faster here at 4x the cost
 

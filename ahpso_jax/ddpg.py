@@ -111,9 +111,9 @@ def buffer_add(buf: ReplayBuffer, obs, action, reward, next_obs, terminated) -> 
                         jnp.minimum(buf.size + reward.shape[0], capacity), (buf.pos + reward.shape[0]) % capacity)
 
 
-def buffer_sample(buf: ReplayBuffer, key, batch_size: int):
-    """Uniform over the filled slots only."""
-    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buf.size, 1))
+def buffer_sample(buf: ReplayBuffer, u: jax.Array):
+    """Uniform over the filled slots only; `u` [batch] are uniforms in [0, 1) drawn by the caller."""
+    idx = jnp.minimum((u * buf.size).astype(jnp.int32), jnp.maximum(buf.size - 1, 0))
     return buf.obs[idx], buf.action[idx], buf.reward[idx], buf.next_obs[idx], buf.terminated[idx]
 
 
@@ -173,8 +173,8 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
     def actor_loss(pa, pc, obs):
         return -jnp.mean(critic.apply(pc, obs, actor.apply(pa, obs, method=DDPGActor.unit)))
 
-    def update(state: DDPGState, key):
-        batch = buffer_sample(state.buffer, key, d.batch_size)
+    def update(state: DDPGState, u):
+        batch = buffer_sample(state.buffer, u)
         (c_loss, q_mean), g = jax.value_and_grad(critic_loss, has_aux=True)(
             state.critic, state.target_actor, state.target_critic, batch)
         up, critic_opt_state = critic_opt.update(g, state.critic_opt)
@@ -187,21 +187,19 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
                               target_critic=polyak(state.target_critic, pc, d.tau))
         return state, (c_loss, a_loss, q_mean)
 
-    def vector_step(state: DDPGState, key):
-        k_noise, k_random, k_reset, k_update = jax.random.split(key, 4)
+    def vector_step(state: DDPGState, xs):
+        noise, random_action, reset, u_sample = xs
         obs = state.env_state.obs
         a = actor.apply(state.actor, obs, method=DDPGActor.unit)
-        a = jnp.clip(a + d.noise * jax.random.normal(k_noise, a.shape), -1.0, 1.0)
-        a = jnp.where(state.steps < d.warmup_steps, jax.random.uniform(k_random, a.shape, minval=-1.0, maxval=1.0), a)
+        a = jnp.clip(a + d.noise * noise, -1.0, 1.0)
+        a = jnp.where(state.steps < d.warmup_steps, random_action, a)
         env_action = to_env_action(a, env.action_low, env.action_high, env.discrete)
-        env_state, so = jax.vmap(env.step)(jax.random.split(k_reset, d.num_envs), state.env_state, env_action)
+        env_state, so = jax.vmap(env.step_with_reset)(state.env_state, env_action, reset)
         buf = buffer_add(state.buffer, obs, a, so.reward, so.final_obs, so.terminated.astype(jnp.float32))
         state = state.replace(env_state=env_state, buffer=buf, steps=state.steps + d.num_envs)
 
         def learn(state):
-            def one(state, k):
-                return update(state, k)
-            state, (c, a_l, q) = jax.lax.scan(one, state, jax.random.split(k_update, d.updates_per_step))
+            state, (c, a_l, q) = jax.lax.scan(update, state, u_sample)
             return state, (c.mean(), a_l.mean(), q.mean())
 
         def wait(state):
@@ -214,9 +212,20 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
         return state, (losses, done.sum(), (so.episode_return * done).sum())
 
     def iteration(state: DDPGState):
-        key, k = jax.random.split(state.key)
-        state, (losses, episodes, return_sum) = jax.lax.scan(vector_step, state.replace(key=key),
-                                                             jax.random.split(k, vector_steps))
+        """One iteration's vector steps in a `lax.scan`.
+
+        All randomness (exploration noise, warm-up actions, reset states, replay
+        samples) is drawn in one batch before the scan, as in PPO's rollout:
+        threefry inside a scan body is a rolled loop on CPU, and per-update
+        draws were a large share of an update's cost.
+        """
+        key, k_noise, k_random, k_reset, k_sample = jax.random.split(state.key, 5)
+        shape = (vector_steps, d.num_envs, A)
+        xs = (jax.random.normal(k_noise, shape),
+              jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0),
+              jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (vector_steps, d.num_envs))),
+              jax.random.uniform(k_sample, (vector_steps, d.updates_per_step, d.batch_size)))
+        state, (losses, episodes, return_sum) = jax.lax.scan(vector_step, state.replace(key=key), xs)
         c_loss, a_loss, q_mean = losses
         n = episodes.sum()
         metrics = {

@@ -18,7 +18,7 @@ from bench_ppo import first_pass, time_training
 RESULTS = Path(__file__).parent / "results"
 RUNS = [  # (env, threshold, DDPG's budget, seed counts)
     ("inverted_pendulum", 450, ["total_timesteps=40000"], (1, 8)),
-    ("cartpole", 475, ["total_timesteps=60000"], (1,)),
+    ("cartpole", 475, ["total_timesteps=60000"], (1, 8)),
 ]
 
 

@@ -17,12 +17,15 @@ def test_buffer_insertion_wraps_and_sampling_sees_only_filled_slots():
         jnp.arange(start, start + n, dtype=jnp.float32), jnp.zeros((n, 2)), jnp.zeros(n))
     buf = add(buf, 1, 3)  # rewards 1, 2, 3 in slots 0..2
     assert int(buf.size) == 3 and int(buf.pos) == 3
-    rewards = ddpg.buffer_sample(buf, jax.random.PRNGKey(0), 1000)[2]
+    u = jax.random.uniform(jax.random.PRNGKey(0), (1000,))
+    rewards = ddpg.buffer_sample(buf, u)[2]
     assert set(np.unique(np.asarray(rewards))) == {1.0, 2.0, 3.0}  # never an empty slot (reward 0)
+    top = ddpg.buffer_sample(buf, jnp.array([0.0, 0.9999999]))[2]
+    np.testing.assert_array_equal(top, [1.0, 3.0])  # the ends of [0, 1) map to the first and last filled slot
     buf = add(buf, 4, 4)  # rewards 4..7: slots 3, 4, then wrap to 0, 1
     np.testing.assert_array_equal(buf.reward, [6.0, 7.0, 3.0, 4.0, 5.0])
     assert int(buf.size) == 5 and int(buf.pos) == 2
-    batched = jax.vmap(lambda k: ddpg.buffer_sample(buf, k, 7))(jax.random.split(jax.random.PRNGKey(1), 3))
+    batched = jax.vmap(lambda u: ddpg.buffer_sample(buf, u))(jax.random.uniform(jax.random.PRNGKey(1), (3, 7)))
     assert batched[0].shape == (3, 7, 2) and batched[2].shape == (3, 7)
     bufs = jax.vmap(lambda _: ddpg.buffer_init(5, 2, 1))(jnp.arange(4))
     assert bufs.obs.shape == (4, 5, 2)
