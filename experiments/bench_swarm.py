@@ -1,6 +1,7 @@
 """AHPSO vs plain PSO on the classic test functions, equal evaluation budgets.
 
     python experiments/bench_swarm.py [--iterations 1000] [--seeds 30]
+    python experiments/bench_swarm.py --problems rastrigin,ackley --dims 30 --seeds 200 --out bench_swarm_d30_200seeds
 
 20 particles, the same number of iterations (so the same fitness evaluations)
 for both, `--seeds` independent swarms vmapped, at D = 30 and at the size of
@@ -106,11 +107,18 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--iterations", type=int, default=1000)
     ap.add_argument("--seeds", type=int, default=30)
+    ap.add_argument("--problems", default=",".join(PROBLEMS), help="comma-separated subset of " + ", ".join(PROBLEMS))
+    ap.add_argument("--dims", default="30,actor", help="comma-separated dimensions; 'actor' = the default CartPole actor's")
+    ap.add_argument("--out", default="bench_swarm", help="results/<out>.{csv,md}")
     args = ap.parse_args()
-    dims = [30, cartpole_actor_dim()]
+    bad = [name for name in args.problems.split(",") if name not in PROBLEMS]
+    if bad:
+        ap.error(f"--problems: unknown {', '.join(bad)}; choose from {', '.join(PROBLEMS)}")
+    problems = {name: PROBLEMS[name] for name in args.problems.split(",")}
+    dims = [cartpole_actor_dim() if d == "actor" else int(d) for d in args.dims.split(",")]
     rows = []
     for dim in dims:
-        for name, (fn, bound) in PROBLEMS.items():
+        for name, (fn, bound) in problems.items():
             for algo, cfg in configs(bound, args.iterations).items():
                 best, ms = solve(fn, bound, dim, cfg, args.seeds)
                 q1, med, q3 = np.percentile(best, [25, 50, 75])
@@ -120,7 +128,7 @@ def main():
                       f"{ms:.3f} s / 1000 it ({args.seeds} swarms)", flush=True)
     single = single_swarm_time()
     RESULTS.mkdir(exist_ok=True)
-    with open(RESULTS / "bench_swarm.csv", "w", newline="") as f:
+    with open(RESULTS / f"{args.out}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -129,7 +137,7 @@ def main():
              "| problem | D | AHPSO median [IQR] | PSO median [IQR] | lower median | s / 1000 it, AHPSO / PSO (all seeds) |",
              "|---|---|---|---|---|---|"]
     for dim in dims:
-        for name in PROBLEMS:
+        for name in problems:
             a, p = [r for r in rows if r["problem"] == name and r["dim"] == dim]
             fmt = lambda r: f"{r['median']:.4g} [{r['q1']:.3g}, {r['q3']:.3g}]"
             winner = "AHPSO" if a["median"] < p["median"] else ("PSO" if p["median"] < a["median"] else "tie")
@@ -138,7 +146,7 @@ def main():
     lines += ["", f"One swarm, 20 particles, 1,000 iterations, Rastrigin D = 500, after compile: "
                   f"AHPSO {single['ahpso'] * 1000:.1f} ms, PSO {single['pso'] * 1000:.1f} ms (best of 5)."]
     md = "\n".join(lines) + "\n"
-    (RESULTS / "bench_swarm.md").write_text(md)
+    (RESULTS / f"{args.out}.md").write_text(md)
     print(md)
 
 
