@@ -31,30 +31,44 @@ PUREJAXRL_CARTPOLE = ["ppo.num_envs=4", "ppo.num_steps=128", "ppo.update_epochs=
                       "total_timesteps=500000", "ppo.lr=2.5e-4"]
 
 
-def raw_env_throughput(name: str, num_envs: int, steps: int = 2000) -> float:
-    """Env steps/s of the vmapped env alone under a uniformly random policy."""
+def raw_env_throughput(name: str, num_envs: int, steps: int = 2000, chunk: int = 100) -> float:
+    """Env steps/s of the vmapped env alone under a uniformly random policy.
+
+    Stepped the way the trainer steps it (`ppo.rollout`): each chunk of `chunk`
+    steps draws its random actions and reset states in one batch, then a
+    `lax.scan` runs `step_with_reset`. A draw inside the scan body would time
+    the CPU's rolled threefry loop rather than the physics.
+    """
     env = envs.make(name)
 
     def run(key):
-        state = jax.vmap(env.reset)(jax.random.split(key, num_envs))
+        k_init, k_run = jax.random.split(key)
+        state = jax.vmap(env.reset)(jax.random.split(k_init, num_envs))
 
-        def body(state, key):
-            k_act, k_env = jax.random.split(key)
+        def one_chunk(state, key):
+            k_act, k_reset = jax.random.split(key)
             if env.discrete:
-                action = jax.random.randint(k_act, (num_envs,), 0, env.num_actions)
+                actions = jax.random.randint(k_act, (chunk, num_envs), 0, env.num_actions)
             else:
-                action = jax.random.uniform(k_act, (num_envs, env.action_size), minval=env.action_low,
-                                            maxval=env.action_high)
-            state, out = jax.vmap(env.step)(jax.random.split(k_env, num_envs), state, action)
-            return state, out.final_obs.sum()  # depends on the physics, so XLA cannot drop it
+                actions = jax.random.uniform(k_act, (chunk, num_envs, env.action_size), minval=env.action_low,
+                                             maxval=env.action_high)
+            resets = jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (chunk, num_envs)))
 
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[1].sum()
+            def body(state, xs):
+                action, reset = xs
+                state, out = jax.vmap(env.step_with_reset)(state, action, reset)
+                return state, out.final_obs.sum()  # depends on the physics, so XLA cannot drop it
+
+            state, sums = jax.lax.scan(body, state, (actions, resets))
+            return state, sums.sum()
+
+        return jax.lax.scan(one_chunk, state, jax.random.split(k_run, steps // chunk))[1].sum()
 
     compiled = jax.jit(run).lower(jax.random.PRNGKey(0)).compile(compiler_options())
     jax.block_until_ready(compiled(jax.random.PRNGKey(0)))
     t0 = time.perf_counter()
     jax.block_until_ready(compiled(jax.random.PRNGKey(1)))
-    return num_envs * steps / (time.perf_counter() - t0)
+    return num_envs * (steps // chunk) * chunk / (time.perf_counter() - t0)
 
 
 def time_training(overrides: list[str]) -> dict:
