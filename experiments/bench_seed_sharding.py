@@ -1,0 +1,65 @@
+"""Seeds sharded over host CPU devices: the path to 8 seeds in <= 3x one seed.
+
+    cd experiments && python bench_seed_sharding.py
+
+XLA runs one CPU program on one thread here (one seed on one core is as fast
+as on two), so 8 vmapped seeds use one of the two cores. Splitting the CPU
+into host devices (`--xla_force_host_platform_device_count`) and sharding the
+seed axis over them keeps one compiled SPMD program and runs each shard on its
+own core. Measures, in one run, PureJaxRL's CartPole config: 1 seed, 8 seeds
+on one device, 8 seeds sharded over all host devices. Not wired into the CLI
+yet (progress callbacks and the run directory assume one device). Saves
+experiments/results/bench_seed_sharding.md.
+"""
+
+import os
+
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                           f" --xla_force_host_platform_device_count={os.cpu_count()}")
+
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
+
+from ahpso_jax import config, training  # noqa: E402
+from ahpso_jax.train import compiler_options  # noqa: E402
+from bench_ppo import PUREJAXRL_CARTPOLE  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def timed(num_seeds: int, shard: bool) -> tuple[float, np.ndarray]:
+    cfg = config.load(["algo=ppo", "env=cartpole", f"num_seeds={num_seeds}", "progress=false"] + PUREJAXRL_CARTPOLE)
+    trainer = training.make_train(cfg)
+    keys = training.seed_keys(cfg)
+    if shard:
+        keys = jax.device_put(keys, NamedSharding(Mesh(jax.devices(), ("seed",)), PartitionSpec("seed")))
+    compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
+    jax.block_until_ready(compiled(keys))
+    t0 = time.perf_counter()
+    final = jax.block_until_ready(compiled(keys))[2]
+    return time.perf_counter() - t0, np.asarray(final).mean(axis=1)
+
+
+def main():
+    one, _ = timed(1, False)
+    eight, final_one_device = timed(8, False)
+    sharded, final_sharded = timed(8, True)
+    n = len(jax.devices())
+    lines = [f"# 8 seeds of PureJaxRL's CartPole config (5e5 steps each), {n} host devices", "",
+             "| run | train s | / 1 seed | final return per seed |", "|---|---|---|---|",
+             f"| 1 seed | {one:.2f} | 1.00 | |",
+             f"| 8 seeds, one device | {eight:.2f} | {eight / one:.2f} | {', '.join(f'{x:.0f}' for x in final_one_device)} |",
+             f"| 8 seeds, sharded over {n} devices | {sharded:.2f} | {sharded / one:.2f} | "
+             f"{', '.join(f'{x:.0f}' for x in final_sharded)} |"]
+    md = "\n".join(lines) + "\n"
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "bench_seed_sharding.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
