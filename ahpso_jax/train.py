@@ -10,7 +10,11 @@ import sys
 import time
 from pathlib import Path
 
-import jax
+from ahpso_jax import host_devices
+
+host_devices.split_cpu()  # before JAX creates its CPU backend: one device per core for sharded seeds
+
+import jax  # noqa: E402
 import numpy as np
 
 from ahpso_jax import config as config_lib

@@ -1,11 +1,12 @@
 """The whole run as one jitted program: `make_train(cfg) -> train(keys)`.
 
-`train` takes one PRNG key per seed (a leading seed axis) and returns the
+`train` takes one PRNG key per seed (a leading seed axis, sharded over the
+devices by `seed_keys`) and returns the
 final learner state, the stacked per-iteration metrics `[iterations, seeds]`
 and the final deterministic evaluation `[seeds, eval_episodes]`. Inside, one
 `lax.scan` runs the iterations; the seed axis is a `jax.vmap` *inside* the scan
 body rather than around the whole `train`, so the progress callback fires once
-per iteration with every seed's numbers, not once per seed. The two are the
+per iteration for all seeds, not once per seed. The two are the
 same computation; users who want `jax.vmap(train)` over their own batch axis
 can vmap `make_train(cfg).train_one`.
 
@@ -19,6 +20,7 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ahpso_jax import ddpg, envs, hybrid, networks, ppo
 from ahpso_jax.evaluation import make_evaluate
@@ -97,7 +99,8 @@ def _segments(env, cfg, n_iterations):
 def make_train(cfg, progress: Callable | None = None) -> Trainer:
     """Build the pure training function for `cfg`.
 
-    `progress(segment, return_mean_per_seed)` is called from the host after
+    `progress(segment, return_mean)` (the mean over seeds; NaN while no episode
+    has ended) is called from the host after
     every `max(1, segments // 256)`-th segment (a PPO iteration, or an AHPSO-PPO
     cycle) and the last, if given.
     """
@@ -137,8 +140,10 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
                 metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)
             if progress is not None:
                 report = ((i + 1) % progress_every == 0) | (i == n_segments - 1)
-                jax.lax.cond(report, lambda: jax.debug.callback(progress, i, metrics["return_mean"][-1],
-                                                                ordered=False), lambda: None)
+                # The mean over seeds, reduced on the devices: a sharded [seeds] operand would be
+                # gathered to one device for the callback (XLA warns, and it costs a copy).
+                mean = jnp.nanmean(metrics["return_mean"][-1])
+                jax.lax.cond(report, lambda: jax.debug.callback(progress, i, mean, ordered=False), lambda: None)
             return state, metrics
 
         state, metrics = jax.lax.scan(body, state, jnp.arange(n_segments))
@@ -159,5 +164,28 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
 
 
 def seed_keys(cfg) -> jax.Array:
-    """One key per seed: seeds `cfg.seed, cfg.seed + 1, ...`."""
-    return jax.vmap(jax.random.PRNGKey)(jnp.arange(cfg.seed, cfg.seed + cfg.num_seeds))
+    """One key per seed: seeds `cfg.seed, cfg.seed + 1, ...`, sharded by `shard_seeds`."""
+    return shard_seeds(jax.vmap(jax.random.PRNGKey)(jnp.arange(cfg.seed, cfg.seed + cfg.num_seeds)))
+
+
+def shard_seeds(keys: jax.Array) -> jax.Array:
+    """Spread the seed axis over as many devices as divide it evenly.
+
+    `jax.jit(train)` follows the keys' sharding: one compiled program, each
+    device running its share of the seeds (on CPU, one host device per core:
+    see `host_devices.py`). With one device, or a seed count no device count
+    divides, the keys are returned as they are.
+
+    Sharded programs are partitioned by GSPMD, not Shardy (JAX's default): in
+    JAX 0.10.2 Shardy cannot lower `lax.mulhi`, which JAX's own Philox (the
+    swarm's generator, `swarm.state.move_key`) uses ("Unable to convert MHLO
+    to StableHLO"). This sets `jax_use_shardy_partitioner=False` for the
+    process, only when seeds are actually sharded.
+    """
+    devices = jax.devices()
+    n = max(d for d in range(1, len(devices) + 1) if keys.shape[0] % d == 0)
+    if n == 1:
+        return keys
+    jax.config.update("jax_use_shardy_partitioner", False)
+    mesh = jax.sharding.Mesh(np.array(devices[:n]), ("seed",))
+    return jax.device_put(keys, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("seed")))

@@ -1,31 +1,25 @@
-"""Seeds sharded over host CPU devices: the path to 8 seeds in <= 3x one seed.
+"""Seeds sharded over host CPU devices against the same seeds on one device.
 
     cd experiments && python bench_seed_sharding.py
 
 XLA runs one CPU program on one thread here (one seed on one core is as fast
-as on two), so 8 vmapped seeds use one of the two cores. Splitting the CPU
-into host devices (`--xla_force_host_platform_device_count`) and sharding the
-seed axis over them keeps one compiled SPMD program and runs each shard on its
-own core. Measures, in one run, PureJaxRL's CartPole config: 1 seed, 8 seeds
-on one device, 8 seeds sharded over all host devices. Not wired into the CLI
-yet (progress callbacks and the run directory assume one device). Saves
-experiments/results/bench_seed_sharding.md.
+as on two), so 8 vmapped seeds on one device use one of the cores. The CLI
+splits the CPU into one host device per core (`ahpso_jax/host_devices.py`)
+and `training.seed_keys` shards the seed axis over them: still one compiled
+SPMD program, each shard on its own core. Measures, in one run, PureJaxRL's
+CartPole config: 1 seed, 8 seeds placed on one device, 8 seeds as the CLI
+shards them. Saves experiments/results/bench_seed_sharding.md.
 """
 
-import os
+import time
+from pathlib import Path
 
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                           f" --xla_force_host_platform_device_count={os.cpu_count()}")
-
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+from ahpso_jax.train import compiler_options  # sets one host device per core (host_devices.split_cpu)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
-from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 from ahpso_jax import config, training  # noqa: E402
-from ahpso_jax.train import compiler_options  # noqa: E402
 from bench_ppo import PUREJAXRL_CARTPOLE  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
@@ -34,9 +28,9 @@ RESULTS = Path(__file__).parent / "results"
 def timed(num_seeds: int, shard: bool) -> tuple[float, np.ndarray]:
     cfg = config.load(["algo=ppo", "env=cartpole", f"num_seeds={num_seeds}", "progress=false"] + PUREJAXRL_CARTPOLE)
     trainer = training.make_train(cfg)
-    keys = training.seed_keys(cfg)
-    if shard:
-        keys = jax.device_put(keys, NamedSharding(Mesh(jax.devices(), ("seed",)), PartitionSpec("seed")))
+    keys = training.seed_keys(cfg)  # sharded over the devices, as the CLI runs them
+    if not shard:
+        keys = jax.device_put(keys, jax.devices()[0])
     compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
     jax.block_until_ready(compiled(keys))
     t0 = time.perf_counter()

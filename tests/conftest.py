@@ -4,6 +4,10 @@ from pathlib import Path
 
 import pytest
 
+from ahpso_jax import host_devices
+
+host_devices.split_cpu()  # as the CLI does: in-process runs shard their seeds over one device per core
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

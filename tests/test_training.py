@@ -33,6 +33,9 @@ def test_same_seed_same_metrics_different_seed_different():
 def test_traced_once_and_four_seeds_are_one_program():
     trainer, (state, metrics, final), _ = run_tiny("num_seeds=4", "seed=0")
     assert len(trainer.traces) == 1
+    keys = training.seed_keys(config.load(TINY + ["num_seeds=4"]))
+    if len(jax.devices()) > 1:  # conftest gives one host device per core, as the CLI does
+        assert len(keys.sharding.device_set) > 1  # the 4 seeds are spread over devices
     assert metrics["return_mean"].shape == (trainer.num_iterations, 4)
     assert final.shape == (4, 2)
     # seed 2 of the batch is the same run as seed 2 alone (up to float reassociation in batched matmuls)
