@@ -165,10 +165,11 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
 
 def seed_keys(cfg) -> jax.Array:
     """One key per seed: seeds `cfg.seed, cfg.seed + 1, ...`, sharded by `shard_seeds`."""
-    return shard_seeds(jax.vmap(jax.random.PRNGKey)(jnp.arange(cfg.seed, cfg.seed + cfg.num_seeds)))
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(cfg.seed, cfg.seed + cfg.num_seeds))
+    return shard_seeds(keys, draws_philox=cfg.algo == "ahpso_ppo")
 
 
-def shard_seeds(keys: jax.Array) -> jax.Array:
+def shard_seeds(keys: jax.Array, draws_philox: bool = False) -> jax.Array:
     """Spread the seed axis over as many devices as divide it evenly.
 
     `jax.jit(train)` follows the keys' sharding: one compiled program, each
@@ -176,16 +177,18 @@ def shard_seeds(keys: jax.Array) -> jax.Array:
     see `host_devices.py`). With one device, or a seed count no device count
     divides, the keys are returned as they are.
 
-    Sharded programs are partitioned by GSPMD, not Shardy (JAX's default): in
-    JAX 0.10.2 Shardy cannot lower `lax.mulhi`, which JAX's own Philox (the
-    swarm's generator, `swarm.state.move_key`) uses ("Unable to convert MHLO
-    to StableHLO"). This sets `jax_use_shardy_partitioner=False` for the
-    process, only when seeds are actually sharded.
+    `draws_philox`: the program draws with JAX's Philox (the swarm's
+    generator, `swarm.state.move_key`). In JAX 0.10.2 Shardy, JAX's default
+    partitioner, cannot lower its `lax.mulhi` ("Unable to convert MHLO to
+    StableHLO"), so such programs are partitioned by GSPMD: this sets
+    `jax_use_shardy_partitioner=False` for the process, only when seeds are
+    actually sharded (XLA then logs a deprecation warning per compile).
     """
     devices = jax.devices()
     n = max(d for d in range(1, len(devices) + 1) if keys.shape[0] % d == 0)
     if n == 1:
         return keys
-    jax.config.update("jax_use_shardy_partitioner", False)
+    if draws_philox:
+        jax.config.update("jax_use_shardy_partitioner", False)
     mesh = jax.sharding.Mesh(np.array(devices[:n]), ("seed",))
     return jax.device_put(keys, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("seed")))
