@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from ahpso_jax.envs import ENV_NAMES
+from ahpso_jax.swarm.ahpso import AHPSOConfig
 
 ALGOS = ("ahpso_ppo", "ppo", "ddpg")
 
@@ -54,15 +55,16 @@ class SwarmConfig:
     num_particles: int = 20
     interval: int = 5  # PPO iterations between swarm phases
     iterations: int = 20  # swarm iterations per phase (T)
-    w_max: float = 0.9
-    w_min: float = 0.4
-    c1_max: float = 2.5
-    c1_min: float = 0.5
-    c2_min: float = 0.5
-    c2_max: float = 2.5
-    sigma: float = 0.1  # Cauchy mutation scale (eq 21)
-    stagnation_limit: int = 5  # K (not in the paper)
-    elite_streak: int = 2  # EP: pbest improved in each of the last k iterations
+    # Table 1's schedules and the mutation, from the optimiser's own defaults (one place for them)
+    w_max: float = AHPSOConfig.w_max
+    w_min: float = AHPSOConfig.w_min
+    c1_max: float = AHPSOConfig.c1_max
+    c1_min: float = AHPSOConfig.c1_min
+    c2_min: float = AHPSOConfig.c2_min
+    c2_max: float = AHPSOConfig.c2_max
+    sigma: float = AHPSOConfig.sigma  # Cauchy mutation scale (eq 21)
+    stagnation_limit: int = AHPSOConfig.stagnation_limit  # K (not in the paper)
+    elite_streak: int = AHPSOConfig.elite_streak  # EP: pbest improved in each of the last k iterations
     init_scale: float = 0.05  # particles 1..: actor params + N(0, init_scale^2)
     v_max: float = 0.05  # per-step velocity clamp, in parameter units
     episodes: int = 1  # M: episodes per fitness evaluation

@@ -1,3 +1,4 @@
+import json
 import os
 import sys
 from pathlib import Path
@@ -23,3 +24,15 @@ def run_cli(args, cwd, timeout=600):
 @pytest.fixture
 def cli(tmp_path):
     return lambda *args: run_cli(list(args), cwd=tmp_path)
+
+
+@pytest.fixture
+def trained(cli, tmp_path):
+    """Train through the CLI into `tmp_path / "run"`; returns its summary.json (fails on a non-zero exit)."""
+
+    def train(*args):
+        result = cli(*args, "run_dir=run", "progress=false")
+        assert result.returncode == 0, result.stderr
+        return json.loads((tmp_path / "run" / "summary.json").read_text())
+
+    return train

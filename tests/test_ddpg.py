@@ -1,7 +1,5 @@
 """DDPG: replay buffer, Polyak averaging, the critic target, determinism, learning."""
 
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -61,11 +59,8 @@ def test_same_seed_same_metrics():
 
 
 @pytest.mark.slow
-def test_ddpg_solves_inverted_pendulum(cli, tmp_path):
-    result = cli("algo=ddpg", "env=inverted_pendulum", "seed=0", "total_timesteps=40000", "run_dir=run",
-                 "progress=false")
-    assert result.returncode == 0, result.stderr
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+def test_ddpg_solves_inverted_pendulum(trained, tmp_path):
+    summary = trained("algo=ddpg", "env=inverted_pendulum", "seed=0", "total_timesteps=40000")
     assert summary["final_return"][0] >= 450, summary["final_return"]
     import ahpso_jax
 

@@ -1,7 +1,6 @@
 """AHPSO-PPO: the swarm switch, theta <- gbest, and honest env-step accounting."""
 
 import csv
-import json
 
 import jax
 import jax.numpy as jnp
@@ -72,11 +71,8 @@ def test_gaussian_actor_log_std_is_left_out_of_the_particle():
     assert final.gbest.shape[0] == ravel_pytree(params)[0].shape[0] - 1
 
 
-def test_env_step_accounting(cli, tmp_path):
-    args = TINY + ["algo=ahpso_ppo", "swarm.episodes=2", "num_seeds=2", "run_dir=run", "progress=false"]
-    result = cli(*args)
-    assert result.returncode == 0, result.stderr
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+def test_env_step_accounting(trained, tmp_path):
+    summary = trained(*TINY, "algo=ahpso_ppo", "swarm.episodes=2", "num_seeds=2")
     phases = 2  # 10 PPO iterations / interval 5
     per_phase = 5 * 2 * 60 * 3  # particles x episodes x episode length x iterations
     assert summary["swarm_phases"] == phases
