@@ -177,8 +177,8 @@ def shard_seeds(keys: jax.Array, draws_philox: bool = False) -> jax.Array:
     see `host_devices.py`). With one device, or a seed count no device count
     divides, the keys are returned as they are.
 
-    `draws_philox`: the program draws with JAX's Philox (the swarm's
-    generator, `swarm.state.move_key`). In JAX 0.10.2 Shardy, JAX's default
+    `draws_philox`: the program draws with Philox (the swarm's generator,
+    `swarm/philox.py`). In JAX 0.10.2 Shardy, JAX's default
     partitioner, cannot lower its `lax.mulhi` ("Unable to convert MHLO to
     StableHLO"), so such programs are partitioned by GSPMD: this sets
     `jax_use_shardy_partitioner=False` for the process, only when seeds are

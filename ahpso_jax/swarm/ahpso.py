@@ -45,6 +45,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from ahpso_jax.swarm import philox
 from ahpso_jax.swarm import state as swarm_state
 from ahpso_jax.swarm.state import SwarmState
 
@@ -131,68 +132,72 @@ def sort_order(fitness: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
-    """All of a move's randomness, in as few generator calls as it needs.
+    """All of a move's randomness, from Philox2x32-10 (`philox.py`).
 
-    Uniforms for r1, r2, eq 19's coin flips and the four per-particle choices
-    in one call; the Cauchy noise of eq 21 only when the mutation fires
-    (`lax.cond`; zeros otherwise, and unused). Inside a `lax.scan` on CPU each
-    generator call is paid every iteration. (Unpacking the coin flips from
-    single bits draws fewer numbers but cost more than it saved.)
+    One Philox evaluation per particle and dimension gives r1, r2 and eq 19's
+    coin; two per particle give its four choices; the Cauchy noise of eq 21
+    takes one more per particle and dimension, only when the mutation fires
+    (zeros otherwise). The choices and the Cauchy noise are computed inside
+    one `lax.cond`. Its outputs are buffers, so the choices are computed once;
+    outside a cond, XLA's CPU fusion would recompute them for every element
+    of each gather that uses them.
     """
     P, D = state.positions.shape
     n_gp, _, _ = group_sizes(P)
-    k_uniform, k_cauchy = jax.random.split(swarm_state.move_key(key))
-    u = jax.random.uniform(k_uniform, (P, 3 * D + 4))
-    choice = u[:, 3 * D:]  # [P, 4]: GP peer, CP's GP partner, CP's EP partner, BP's GP teacher
-    _, own_slot = sort_order(state.fitness)  # rank - 1: a GP particle's own slot
-    if n_gp > 1:  # uniform over the other n_gp - 1 slots
-        offset = 1 + jnp.minimum((choice[:, 0] * (n_gp - 1)).astype(jnp.int32), n_gp - 2)
-        gp_peer = ((own_slot + offset) % n_gp).astype(jnp.int32)
-    else:
-        gp_peer = jnp.zeros((P,), jnp.int32)
-    elite = (state.improve_streak >= cfg.elite_streak).astype(jnp.float32)
-    elite = jnp.where(elite.sum() > 0, elite, 1.0)  # unused when EP is empty; keep the draw defined
-    cauchy = jax.lax.cond(
-        state.stagnation >= cfg.stagnation_limit,  # the same test as move_with's
-        lambda k: jnp.tan(jnp.pi * (jax.random.uniform(k, (P, D)) - 0.5)),  # standard Cauchy by inversion
-        lambda k: jnp.zeros((P, D)),
-        k_cauchy)
-    return Draws(
-        r1=u[:, :D],
-        r2=u[:, D:2 * D],
-        gp_peer=gp_peer,
-        cp_gp=jnp.minimum((choice[:, 1] * n_gp).astype(jnp.int32), n_gp - 1),
-        cp_ep=_inverse_cdf(elite, choice[:, 2]),
-        cross=u[:, 2 * D:3 * D] > 0.5,
-        bp_gp=_inverse_cdf(rank_weights(n_gp), choice[:, 3]),
-        cauchy=cauchy,
-    )
+    w0, w1 = philox.bits(key, (P, D), stream=0)
+
+    def choices(mutate: bool):
+        c0, c1 = philox.bits(key, (P, 2), stream=1)
+        u_peer, u_cp_gp, u_cp_ep, u_bp = (philox.to_unit(c[:, j]) for c in (c0, c1) for j in (0, 1))
+        _, own_slot = sort_order(state.fitness)  # rank - 1: a GP particle's own slot
+        if n_gp > 1:  # uniform over the other n_gp - 1 slots
+            offset = 1 + jnp.minimum((u_peer * (n_gp - 1)).astype(jnp.int32), n_gp - 2)
+            gp_peer = ((own_slot + offset) % n_gp).astype(jnp.int32)
+        else:
+            gp_peer = jnp.zeros((P,), jnp.int32)
+        elite = (state.improve_streak >= cfg.elite_streak).astype(jnp.float32)
+        elite = jnp.where(elite.sum() > 0, elite, 1.0)  # unused when EP is empty; keep the draw defined
+        if mutate:
+            cauchy = philox.standard_cauchy(philox.to_unit(philox.bits(key, (P, D), stream=2)[0]))
+        else:
+            cauchy = jnp.zeros((P, D))
+        return (gp_peer, jnp.minimum((u_cp_gp * n_gp).astype(jnp.int32), n_gp - 1),
+                _inverse_cdf(elite, u_cp_ep), _inverse_cdf(rank_weights(n_gp), u_bp), cauchy)
+
+    mutate = state.stagnation >= cfg.stagnation_limit  # the same test as move_with's
+    gp_peer, cp_gp, cp_ep, bp_gp, cauchy = jax.lax.cond(mutate, lambda: choices(True), lambda: choices(False))
+    return Draws(r1=philox.to_unit(w0), r2=philox.to_unit(w1), gp_peer=gp_peer, cp_gp=cp_gp, cp_ep=cp_ep,
+                 cross=philox.coin(w0), bp_gp=bp_gp, cauchy=cauchy)
 
 
 def velocities(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> jax.Array:
-    """The hierarchical velocity update (eq 6, 13, 15, 17, 19), before clipping."""
+    """The hierarchical velocity update (eq 6, 13, 15, 17, 19), before clipping.
+
+    Every particle learns from one partner row of the swarm: a GP particle
+    from its peer, a CP particle from its GP partner (and, on the coin's EP
+    side of eq 19, from its EP partner), a BP particle from its teacher.
+    """
     P, _ = state.positions.shape
     n_gp, _, n_bp = group_sizes(P)
     w, c1, c2 = schedules(state.iteration, cfg)
     x, v, p, f = state.positions, state.velocities, state.pbest, state.fitness
     order, rank0 = sort_order(f)  # GP slots: order[0] is the best particle
-    in_gp = rank0 < n_gp
-    in_bp = rank0 >= P - n_bp
+    in_gp = (rank0 < n_gp)[:, None]
+    in_bp = (rank0 >= P - n_bp)[:, None]
+    partner = order[jnp.where(in_gp[:, 0], d.gp_peer, jnp.where(in_bp[:, 0], d.bp_gp, d.cp_gp))]
+    x_partner = x[partner]
 
     canonical = w * v + c1 * d.r1 * (p - x) + c2 * d.r2 * (state.gbest[None] - x)  # eq 6
-    peer = order[d.gp_peer]
-    better = (f < f[peer]) & (n_gp > 1)
-    v_gp = jnp.where(better[:, None], w * v + c2 * (x - x[peer]), canonical)  # eq 15 or eq 6
+    better = (f < f[partner]) & (n_gp > 1)
+    v_gp = jnp.where(better[:, None], w * v + c2 * (x - x_partner), canonical)  # eq 15 or eq 6
 
-    gp_side = x[order[d.cp_gp]]
-    ep_side = x[d.cp_ep]
     has_ep = (state.improve_streak >= cfg.elite_streak).any()
-    m = jnp.where(d.cross & has_ep, ep_side, gp_side)  # eq 19
+    m = jnp.where(d.cross & has_ep, x[d.cp_ep], x_partner)  # eq 19: EP side or GP side
     v_cp = w * v + c1 * d.r1 * (p - x) + c2 * d.r2 * (m - x)  # eq 17
 
-    v_bp = w * v + c2 * (x[order[d.bp_gp]] - x)  # eq 13
+    v_bp = w * v + c2 * (x_partner - x)  # eq 13
 
-    return jnp.where(in_gp[:, None], v_gp, jnp.where(in_bp[:, None], v_bp, v_cp))
+    return jnp.where(in_gp, v_gp, jnp.where(in_bp, v_bp, v_cp))
 
 
 def move_with(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> SwarmState:

@@ -10,8 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
-
+from ahpso_jax.swarm import philox
 from ahpso_jax.swarm import state as swarm_state
 from ahpso_jax.swarm.state import SwarmState
 
@@ -36,7 +35,7 @@ class PSOConfig:
 def move(key, state: SwarmState, cfg: PSOConfig) -> SwarmState:
     """Eq 6 (r1, r2 per particle and dimension), then eq 7 within the bounds."""
     x, v = state.positions, state.velocities
-    r1, r2 = jax.random.uniform(swarm_state.move_key(key), (2,) + x.shape)  # one generator call (see ahpso.draw)
+    r1, r2 = (philox.to_unit(w) for w in philox.bits(key, x.shape, stream=0))  # one Philox evaluation per element
     v = cfg.w * v + cfg.c1 * r1 * (state.pbest - x) + cfg.c2 * r2 * (state.gbest[None] - x)
     x, v = swarm_state.clip_motion(x, v, cfg.v_max, cfg.x_min, cfg.x_max)
     return state.replace(positions=x, velocities=v)

@@ -40,20 +40,6 @@ class SwarmState:
     mutated: jax.Array  # [] bool: whether the last move applied the Cauchy mutation
 
 
-def move_key(key: jax.Array) -> jax.Array:
-    """The same key bits as a Philox4x32-10 key, for a move's draws.
-
-    A move draws ~3 uniforms per particle and dimension every iteration, inside
-    the run's `lax.scan`. On CPU JAX lowers threefry as a rolled loop, which
-    made those draws half of a move's time; Philox (JAX's `philox4x32`, the
-    counter-based generator of Salmon et al. 2011, BigCrush-clean like
-    threefry) is unrolled there and ~3x cheaper. Reinterpreting the key's bits
-    costs nothing, keeps same key -> same draws, and vmaps like any key.
-    """
-    data = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
-    return jax.random.wrap_key_data(data, impl="philox4x32")
-
-
 def init(key, x0: jax.Array, num_particles: int, init_scale: float) -> SwarmState:
     """Particle 0 is `x0` exactly; the others are `x0 + init_scale * N(0, 1)`. Velocities start at 0."""
     x0 = jnp.asarray(x0, jnp.float32)
