@@ -9,7 +9,9 @@ the default CartPole actor. Each seed starts from its own uniform point in the
 domain (particle 0 there, the rest at init_scale = 10% of the domain width
 around it); bounds = the domain, v_max = 20% of its width. Prints and saves
 experiments/results/bench_swarm.{csv,md}, plus the timing of one 1,000-iteration
-swarm at D = 500 on Rastrigin.
+swarm at D = 500 on Rastrigin. Rastrigin and Ackley compute cos(2 pi x) with
+`trig.cos_2pi`: XLA's CPU cos is a scalar call per element and would be most
+of the time measured (the D = 500 timing is also given with `jnp.cos`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 from ahpso_jax import swarm
 from ahpso_jax.swarm import AHPSOConfig, PSOConfig
+from ahpso_jax.swarm.trig import cos_2pi  # XLA's CPU cos is a scalar call: see trig.py
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -38,12 +41,12 @@ def rosenbrock(x):
 
 
 def rastrigin(x):
-    return 10.0 * x.size + jnp.sum(x**2 - 10.0 * jnp.cos(2 * jnp.pi * x))
+    return 10.0 * x.size + jnp.sum(x**2 - 10.0 * cos_2pi(x))
 
 
 def ackley(x):
     n = x.size
-    return (-20.0 * jnp.exp(-0.2 * jnp.sqrt(jnp.sum(x**2) / n)) - jnp.exp(jnp.sum(jnp.cos(2 * jnp.pi * x)) / n)
+    return (-20.0 * jnp.exp(-0.2 * jnp.sqrt(jnp.sum(x**2) / n)) - jnp.exp(jnp.sum(cos_2pi(x)) / n)
             + 20.0 + jnp.e)
 
 
@@ -87,11 +90,16 @@ def solve(fn, bound, dim, cfg, seeds):
     return best, (time.perf_counter() - t0) * 1000.0 / cfg.iterations
 
 
-def single_swarm_time(dim=500, iterations=1000):
-    """One swarm of 20 particles, 1,000 iterations, Rastrigin at D = 500: seconds after compile."""
+def rastrigin_jnp_cos(x):
+    """Rastrigin with XLA's cos (a scalar library call per element on CPU), for the timing beside it."""
+    return 10.0 * x.size + jnp.sum(x**2 - 10.0 * jnp.cos(2 * jnp.pi * x))
+
+
+def single_swarm_time(fitness, dim=500, iterations=1000):
+    """One swarm of 20 particles, 1,000 iterations, at D = 500 from x = 2: seconds after compile (best of 5)."""
     out = {}
     for name, cfg in configs(5.12, iterations).items():
-        run = jax.jit(lambda k: swarm.minimize(rastrigin, jnp.full((dim,), 2.0), k, cfg)[1]).lower(
+        run = jax.jit(lambda k: swarm.minimize(fitness, jnp.full((dim,), 2.0), k, cfg)[1]).lower(
             jax.random.PRNGKey(0)).compile()
         jax.block_until_ready(run(jax.random.PRNGKey(0)))
         times = []
@@ -126,7 +134,8 @@ def main():
                              "s_per_1000_iterations": ms, "seeds": args.seeds, "iterations": args.iterations})
                 print(f"{name:10s} D={dim:4d} {algo:6s} median {med:12.4g}  IQR [{q1:.4g}, {q3:.4g}]  "
                       f"{ms:.3f} s / 1000 it ({args.seeds} swarms)", flush=True)
-    single = single_swarm_time()
+    single = single_swarm_time(rastrigin)
+    single_jnp_cos = single_swarm_time(rastrigin_jnp_cos)
     RESULTS.mkdir(exist_ok=True)
     with open(RESULTS / f"{args.out}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -143,8 +152,10 @@ def main():
             winner = "AHPSO" if a["median"] < p["median"] else ("PSO" if p["median"] < a["median"] else "tie")
             lines.append(f"| {name} | {dim} | {fmt(a)} | {fmt(p)} | {winner} | "
                          f"{a['s_per_1000_iterations']:.3f} / {p['s_per_1000_iterations']:.3f} |")
-    lines += ["", f"One swarm, 20 particles, 1,000 iterations, Rastrigin D = 500, after compile: "
-                  f"AHPSO {single['ahpso'] * 1000:.1f} ms, PSO {single['pso'] * 1000:.1f} ms (best of 5)."]
+    lines += ["", f"One swarm, 20 particles, 1,000 iterations, Rastrigin D = 500 from x = 2, after compile (best of 5): "
+                  f"AHPSO {single['ahpso'] * 1000:.1f} ms, PSO {single['pso'] * 1000:.1f} ms; with `jnp.cos` in the "
+                  f"fitness instead of `cos_2pi`: AHPSO {single_jnp_cos['ahpso'] * 1000:.1f} ms, "
+                  f"PSO {single_jnp_cos['pso'] * 1000:.1f} ms."]
     md = "\n".join(lines) + "\n"
     (RESULTS / f"{args.out}.md").write_text(md)
     print(md)
