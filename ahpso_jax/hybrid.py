@@ -85,7 +85,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int):
     """
     ppo_init, ppo_iteration = ppo.make_ppo(env, cfg, num_iterations)
     actor = networks.make_actor(env, cfg.network)
-    evaluate = make_evaluate(env, actor, deterministic=cfg.swarm.deterministic)
+    # each particle has its own weights: many tiny matmuls, summed pairwise (see networks.pairwise_dot)
+    evaluate = make_evaluate(env, actor.clone(dot_general=networks.pairwise_dot), deterministic=cfg.swarm.deterministic)
     swarm_cfg = swarm_config(cfg)
     interval, episodes = cfg.swarm.interval, cfg.swarm.episodes
     swarm_on = cfg.swarm.iterations > 0

@@ -14,7 +14,7 @@ the mean, which is always inside the bounds.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import flax.linen as nn
 import jax
@@ -22,12 +22,36 @@ import jax.numpy as jnp
 import numpy as np
 
 
-def _dense(features: int, scale: float) -> nn.Dense:
-    return nn.Dense(features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros)
+def pairwise_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
+    """`x @ kernel` as products summed pairwise: a Dense `dot_general` for many tiny per-particle matmuls.
+
+    The swarm evaluates 20 particles (x seeds), each with its own weights, on
+    one observation each: a batch of [1, k] x [k, n] products. XLA's CPU dot
+    runs those one small matmul at a time (~28 us for 160 of 64 x 2), and a
+    `sum` over k goes to its YNNPACK reduction, slower still; halving the
+    products with strided adds is one fused loop (~4 us). Same result up to
+    float summation order.
+    """
+    (lhs_contract, rhs_contract), batch = dimension_numbers
+    assert lhs_contract == (lhs.ndim - 1,) and rhs_contract == (0,) and batch == ((), ()), dimension_numbers
+    terms = lhs[..., :, None] * rhs  # [..., k, n]
+    while terms.shape[-2] > 1:
+        if terms.shape[-2] % 2:
+            terms = jnp.concatenate([terms, jnp.zeros_like(terms[..., :1, :])], axis=-2)
+        terms = terms[..., 0::2, :] + terms[..., 1::2, :]
+    return terms[..., 0, :]
+
+
+def _dense(features: int, scale: float, dot_general=jax.lax.dot_general) -> nn.Dense:
+    return nn.Dense(features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros,
+                    dot_general=dot_general)
 
 
 class Actor(nn.Module):
-    """Returns logits (discrete) or (mean, log_std) (continuous)."""
+    """Returns logits (discrete) or (mean, log_std) (continuous).
+
+    `dot_general`: the layers' matmul; the swarm's evaluation uses `pairwise_dot`.
+    """
 
     hidden: Sequence[int]
     num_actions: int | None
@@ -35,15 +59,16 @@ class Actor(nn.Module):
     action_low: float = -1.0
     action_high: float = 1.0
     init_log_std: float = 0.0
+    dot_general: Callable = jax.lax.dot_general
 
     @nn.compact
     def __call__(self, obs):
         x = obs
         for width in self.hidden:
-            x = jnp.tanh(_dense(width, np.sqrt(2))(x))
+            x = jnp.tanh(_dense(width, np.sqrt(2), self.dot_general)(x))
         if self.num_actions is not None:
-            return _dense(self.num_actions, 0.01)(x)
-        z = jnp.tanh(_dense(self.action_size, 0.01)(x))
+            return _dense(self.num_actions, 0.01, self.dot_general)(x)
+        z = jnp.tanh(_dense(self.action_size, 0.01, self.dot_general)(x))
         mean = self.action_low + (self.action_high - self.action_low) * (z + 1.0) / 2.0
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
         return mean, jnp.broadcast_to(log_std, mean.shape)

@@ -71,3 +71,19 @@ def test_distributions_log_prob_and_entropy():
     np.testing.assert_allclose(networks.log_prob((mean, log_std), jnp.array([[x]]), False), [ref], rtol=1e-6)
     np.testing.assert_allclose(networks.entropy((mean, log_std), False), [0.5 * np.log(2 * np.pi * np.e * 4.0)],
                                rtol=1e-6)
+
+
+def test_pairwise_dot_actor_equals_the_matmul_actor_per_particle():
+    """The swarm's evaluation actor (`pairwise_dot`) computes what the PPO actor computes, vmapped over weights."""
+    import jax
+
+    for num_actions, obs_dim in ((2, 4), (None, 5)):  # discrete and Gaussian heads; an odd width pads
+        actor = networks.Actor(hidden=(64,), num_actions=num_actions)
+        keys = jax.random.split(jax.random.PRNGKey(0), 6)
+        params = jax.vmap(lambda k: actor.init(k, jnp.zeros(obs_dim)))(keys)
+        obs = jax.random.normal(jax.random.PRNGKey(1), (6, 3, obs_dim))
+        pairwise = actor.clone(dot_general=networks.pairwise_dot)
+        want = jax.vmap(actor.apply)(params, obs)
+        got = jax.vmap(pairwise.apply)(params, obs)
+        for w, g in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
+            np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-6)
