@@ -182,9 +182,9 @@ def velocities(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> jax.Array:
     w, c1, c2 = schedules(state.iteration, cfg)
     x, v, p, f = state.positions, state.velocities, state.pbest, state.fitness
     order, rank0 = sort_order(f)  # GP slots: order[0] is the best particle
-    in_gp = (rank0 < n_gp)[:, None]
-    in_bp = (rank0 >= P - n_bp)[:, None]
-    partner = order[jnp.where(in_gp[:, 0], d.gp_peer, jnp.where(in_bp[:, 0], d.bp_gp, d.cp_gp))]
+    in_gp = rank0 < n_gp
+    in_bp = rank0 >= P - n_bp
+    partner = order[jnp.where(in_gp, d.gp_peer, jnp.where(in_bp, d.bp_gp, d.cp_gp))]
     x_partner = x[partner]
 
     canonical = w * v + c1 * d.r1 * (p - x) + c2 * d.r2 * (state.gbest[None] - x)  # eq 6
@@ -197,7 +197,7 @@ def velocities(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> jax.Array:
 
     v_bp = w * v + c2 * (x_partner - x)  # eq 13
 
-    return jnp.where(in_gp, v_gp, jnp.where(in_bp, v_bp, v_cp))
+    return jnp.where(in_gp[:, None], v_gp, jnp.where(in_bp[:, None], v_bp, v_cp))
 
 
 def move_with(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> SwarmState:
