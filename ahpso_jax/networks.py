@@ -42,8 +42,32 @@ def pairwise_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_
     return terms[..., 0, :]
 
 
+def orthogonal(scale: float):
+    """Flax's orthogonal initializer, computed one matrix at a time under `jax.vmap`.
+
+    jaxlib 0.10 runs a batched LAPACK call (here `geqrf`, the QR behind
+    `jax.random.orthogonal`) on XLA's intra-op thread pool: `ParallelBatchMap`
+    schedules chunks of the batch on the pool and blocks its own thread until
+    they finish. When every pool thread is such a waiting kernel (the seeds'
+    actor and critic QRs running side by side on a 2-core machine) nothing is
+    left to run the chunks: the process hangs for good. That is what 4+ vmapped
+    seeds with a 64x64 layer did; the same jaxlib deadlock is reported for
+    batched `det` on 4 cores (qiskit-community/ffsim PR 684, "works fine with
+    0.9.2"). Under `sequential_vmap` each call sees a batch of one, which
+    jaxlib runs inline on the calling thread. The values are the same as the
+    batched QR's (it was one LAPACK call per matrix there too); initialisation
+    is a negligible part of a run.
+    """
+    base = nn.initializers.orthogonal(scale)
+
+    def init(key, shape, dtype=jnp.float32):
+        return jax.custom_batching.sequential_vmap(lambda k: base(k, shape, dtype))(key)
+
+    return init
+
+
 def _dense(features: int, scale: float, dot_general=jax.lax.dot_general) -> nn.Dense:
-    return nn.Dense(features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros,
+    return nn.Dense(features, kernel_init=orthogonal(scale), bias_init=nn.initializers.zeros,
                     dot_general=dot_general)
 
 

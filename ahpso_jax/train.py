@@ -50,9 +50,11 @@ def run(cfg, run_dir: Path | None = None) -> dict:
     progress.begin(trainer.num_segments, trainer.env_steps_per_segment * cfg.num_seeds,
                    unit="cycle" if cfg.algo == "ahpso_ppo" else "it")
     t0 = time.perf_counter()
-    state, metrics, final_returns = jax.block_until_ready(compiled(keys))
+    try:
+        state, metrics, final_returns = jax.block_until_ready(compiled(keys))
+    finally:
+        progress.end()  # stops the watchdog thread too
     train_time = time.perf_counter() - t0
-    progress.end()
 
     metrics = jax.tree.map(np.asarray, metrics)
     final_returns = np.asarray(final_returns)

@@ -1,0 +1,42 @@
+"""Regression: 4+ vmapped seeds with a 64x64 layer hung for good (jaxlib 0.10's batched QR; see
+`networks.orthogonal`). Every algo x an actor of one and two hidden layers x 1, 3, 4 and 8 seeds,
+tiny budgets, each algo's runs in a subprocess under a timeout, so a hang fails instead of stalling CI.
+"""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from conftest import ROOT
+
+SEEDS = (1, 3, 4, 8)
+ACTORS = ("[64]", "[64,64]")
+BUDGET = {  # one PPO iteration (one AHPSO-PPO cycle of 1 iteration, a 2-iteration swarm phase)
+    "ppo": ["total_timesteps=512"],
+    "ahpso_ppo": ["total_timesteps=512", "swarm.interval=1", "swarm.iterations=2", "swarm.num_particles=4"],
+    "ddpg": ["total_timesteps=1024", "ddpg.warmup_steps=512", "ddpg.num_envs=16", "ddpg.batch_size=16"],
+}
+
+
+@pytest.mark.parametrize("algo", sorted(BUDGET))
+def test_no_hang_across_seeds_and_depths(algo, tmp_path):
+    runs = [[f"algo={algo}", "env=cartpole", f"num_seeds={n}", f"network.actor_hidden={actor}",
+             f"network.critic_hidden={actor}", f"ddpg.actor_hidden={actor}", "ppo.num_envs=16", "ppo.num_steps=32",
+             "eval_episodes=1", "max_episode_steps=50", "progress=false", f"run_dir={tmp_path}/{n}-{i}",
+             *BUDGET[algo]]
+            for i, actor in enumerate(ACTORS) for n in SEEDS]
+    driver = textwrap.dedent(f"""
+        from ahpso_jax.train import main
+        for args in {runs!r}:
+            assert main(args) == 0, args
+            print("done", args[2], args[3], flush=True)
+    """)
+    try:
+        result = subprocess.run([sys.executable, "-c", driver], cwd=ROOT, capture_output=True, text=True,
+                                timeout=240)
+    except subprocess.TimeoutExpired as err:
+        pytest.fail(f"{algo}: hung; finished before the hang:\n{err.stdout}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.count("done") == len(runs)
