@@ -1,7 +1,9 @@
 """Configuration: a typed schema, per-env defaults in YAML, `key=value` overrides.
 
-Resolution order: the schema's defaults < `configs/<env>.yaml` < command-line
-overrides. OmegaConf checks keys and types; `validate` checks values. Every
+Resolution order: the schema's defaults < `configs/<env>.yaml` <
+`configs/presets/<preset>.yaml` (if `preset=` is given) < command-line
+overrides. A preset is a named, published setting (e.g. `purejaxrl_cartpole`,
+PureJaxRL's CartPole PPO) for same-work comparisons. OmegaConf checks keys and types; `validate` checks values. Every
 problem is raised as `ConfigError` with one line that names the key and what
 is valid, which the CLI prints before exiting with status 2.
 """
@@ -39,6 +41,7 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     lr: float = 2.5e-4
     anneal_lr: bool = True
+    clip_value: bool = False  # true: PureJaxRL's clipped value loss, with its 1/2 (ppo.value_loss)
 
 
 @dataclass
@@ -95,6 +98,7 @@ class DDPGConfig:
 
 @dataclass
 class Config:
+    preset: Optional[str] = None  # configs/presets/<preset>.yaml, applied over the env's defaults
     env: str = "cartpole"
     algo: str = "ahpso_ppo"
     seed: int = 0
@@ -115,6 +119,19 @@ def _env_defaults(env: str) -> DictConfig:
     return OmegaConf.create(path.read_text()) if path.is_file() else OmegaConf.create({})
 
 
+def presets() -> list[str]:
+    folder = resources.files("ahpso_jax").joinpath("configs", "presets")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def _preset(name: str | None) -> DictConfig:
+    if name is None:
+        return OmegaConf.create({})
+    if name not in presets():
+        raise ConfigError(f"preset={name!r} is not a preset; valid: {', '.join(presets())}")
+    return OmegaConf.create(resources.files("ahpso_jax").joinpath("configs", "presets", f"{name}.yaml").read_text())
+
+
 def describe() -> str:
     """The keys and their defaults, one per line, for `--help`."""
     flat = OmegaConf.to_container(OmegaConf.structured(Config))
@@ -128,7 +145,7 @@ def describe() -> str:
                 lines.append(f"  {prefix}{k}={v}")
 
     walk(flat, "")
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\nPresets (preset=NAME): " + ", ".join(presets())
 
 
 def _check_keys(keys: list[str]) -> None:
@@ -165,10 +182,11 @@ def load(overrides: list[str] | None = None) -> DictConfig:
     try:
         cli = OmegaConf.from_dotlist(overrides)
         merged_cli = OmegaConf.merge(schema, cli)  # checks keys and types before env lookup
-        env = merged_cli.env
+        preset = _preset(merged_cli.preset)
+        env = OmegaConf.merge(schema, preset, cli).env
         if env not in ENV_NAMES:
             raise ConfigError(f"env={env!r} is not an environment; valid: {', '.join(ENV_NAMES)}")
-        cfg = OmegaConf.merge(schema, _env_defaults(env), cli)
+        cfg = OmegaConf.merge(schema, _env_defaults(env), preset, cli)
     except OmegaConfBaseException as err:
         raise ConfigError(_one_line(err)) from None
     validate(cfg)

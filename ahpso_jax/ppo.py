@@ -10,6 +10,13 @@ Truncation vs termination: the value target bootstraps from V(final_obs), the
 state the step reached before auto-reset, unless the MDP terminated; the GAE
 recursion is cut at every episode end (eq: delta_t = r_t + gamma (1 - term_t)
 V(s'_t) - V(s_t), A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}).
+
+Where this PPO and the paper (or PureJaxRL) differ, on purpose (docs/ahpso.md):
+- Advantages are normalised per minibatch (not in eq 4; PureJaxRL, CleanRL
+  and SB3 all do it).
+- The value loss is eq 5's squared error, with no 1/2 factor and no clipping,
+  by default; `ppo.clip_value=true` gives PureJaxRL's
+  0.5 * max((V - R)^2, (V_clip - R)^2), V_clip = V_old + clip(V - V_old, +-eps).
 """
 
 from __future__ import annotations
@@ -54,6 +61,40 @@ def gae(rewards, values, next_values, terminated, done, gamma: float, lam: float
 def clipped_surrogate(ratio, advantages, clip_eps: float):
     """Eq 4, per sample: min(r A, clip(r, 1 - eps, 1 + eps) A)."""
     return jnp.minimum(ratio * advantages, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * advantages)
+
+
+def value_loss(value, old_value, target, clip_eps: float, clip_value: bool):
+    """Eq 5's (V - V_target)^2, averaged; or, with `clip_value`, PureJaxRL's clipped form (with its 1/2)."""
+    if not clip_value:
+        return jnp.mean((value - target) ** 2)
+    clipped = old_value + jnp.clip(value - old_value, -clip_eps, clip_eps)
+    return 0.5 * jnp.mean(jnp.maximum((value - target) ** 2, (clipped - target) ** 2))
+
+
+def loss(params, minibatch, actor, critic, discrete: bool, p):
+    """The negated eq 5 for one minibatch, to minimise: -surrogate + c1 * value loss - c2 * entropy.
+
+    `minibatch` = (obs, action, old log-prob, advantage, value target, old value);
+    `p` = the `ppo` config. Returns (total, stats).
+    """
+    obs, action, old_logp, adv, target, old_value = minibatch
+    out = actor.apply(params["actor"], obs)
+    logp = networks.log_prob(out, action, discrete)
+    log_ratio = logp - old_logp
+    ratio = jnp.exp(log_ratio)
+    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    policy_loss = -clipped_surrogate(ratio, adv, p.clip_eps).mean()
+    v_loss = value_loss(critic.apply(params["critic"], obs), old_value, target, p.clip_eps, p.clip_value)
+    ent = networks.entropy(out, discrete).mean()
+    total = policy_loss + p.vf_coef * v_loss - p.ent_coef * ent
+    stats = {
+        "policy_loss": policy_loss,
+        "value_loss": v_loss,
+        "entropy": ent,
+        "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
+        "clip_frac": jnp.mean(jnp.abs(ratio - 1.0) > p.clip_eps),
+    }
+    return total, stats
 
 
 def make_optimizer(cfg, num_iterations: int) -> optax.GradientTransformation:
@@ -107,30 +148,10 @@ def make_ppo(env: Env, cfg, num_iterations: int):
 
         return jax.lax.scan(step, env_state, (noise, resets))
 
-    def loss_fn(params, mb):
-        obs, action, old_logp, adv, target = mb
-        out = actor.apply(params["actor"], obs)
-        logp = networks.log_prob(out, action, discrete)
-        log_ratio = logp - old_logp
-        ratio = jnp.exp(log_ratio)
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        policy_loss = -clipped_surrogate(ratio, adv, p.clip_eps).mean()
-        value_loss = jnp.mean((critic.apply(params["critic"], obs) - target) ** 2)  # eq 5
-        ent = networks.entropy(out, discrete).mean()
-        total = policy_loss + p.vf_coef * value_loss - p.ent_coef * ent
-        stats = {
-            "policy_loss": policy_loss,
-            "value_loss": value_loss,
-            "entropy": ent,
-            "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
-            "clip_frac": jnp.mean(jnp.abs(ratio - 1.0) > p.clip_eps),
-        }
-        return total, stats
-
     def update_epoch(carry, key):
         flat, opt_state, batch, unravel_like = carry
         _, unravel = jax.flatten_util.ravel_pytree(unravel_like)
-        grad_fn = jax.grad(lambda f, mb: loss_fn(unravel(f), mb), has_aux=True)
+        grad_fn = jax.grad(lambda f, mb: loss(unravel(f), mb, actor, critic, discrete, p), has_aux=True)
 
         def update_minibatch(carry, mb):
             flat, opt_state = carry
@@ -153,7 +174,7 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         done = done.astype(jnp.float32)
         adv, target = gae(reward, values, next_values, terminated, done, p.gamma, p.gae_lambda)
         flat = lambda x: x.reshape((batch_size,) + x.shape[2:])
-        batch = jax.tree.map(flat, (obs, action, logp, adv, target))
+        batch = jax.tree.map(flat, (obs, action, logp, adv, target, values))
         flat, unravel = jax.flatten_util.ravel_pytree(state.params)
         (flat, opt_state, _, _), stats = jax.lax.scan(
             update_epoch, (flat, state.opt_state, batch, state.params), jax.random.split(k_epochs, p.update_epochs))

@@ -1,7 +1,14 @@
 """PPO benchmark: raw env throughput, PPO throughput, compile time, time to solve.
 
-    python experiments/bench_ppo.py            # everything (~3 minutes on 2 cores)
+    python experiments/bench_ppo.py            # everything (~4 minutes on 2 cores)
     python experiments/bench_ppo.py --quick    # skip the shell (CLI) timings
+    python experiments/bench_ppo.py --purejaxrl SNAPSHOT/purejaxrl --purejaxrl-python VENV/bin/python
+                                               # PureJaxRL's own code timed in the same run (the anchor)
+
+"PureJaxRL's config" rows run `preset=purejaxrl_cartpole`: PureJaxRL's network (2 x 64 tanh actor
+and critic), loss (clipped value loss with its 1/2) and budget; the one difference is that our
+GAE bootstraps on truncation. "ours, 1 x 64" rows are the same budget with our default network
+and loss (eq 5's unclipped value loss), labelled as ours.
 
 Prints a table and saves experiments/results/bench_ppo.{json,md}. All numbers
 in one run, side by side, on whatever machine runs it (`device` says which).
@@ -27,8 +34,9 @@ from ahpso_jax.run_dir import forward_fill
 from ahpso_jax.train import compiler_options
 
 RESULTS = Path(__file__).parent / "results"
-PUREJAXRL_CARTPOLE = ["ppo.num_envs=4", "ppo.num_steps=128", "ppo.update_epochs=4", "ppo.num_minibatches=4",
-                      "total_timesteps=500000", "ppo.lr=2.5e-4"]
+PUREJAXRL_CARTPOLE = ["preset=purejaxrl_cartpole"]
+OURS_ON_PUREJAXRL_BUDGET = PUREJAXRL_CARTPOLE + ["network.actor_hidden=[64]", "network.critic_hidden=[64]",
+                                                "ppo.clip_value=false"]
 
 
 def raw_env_throughput(name: str, num_envs: int, steps: int = 2000, chunk: int = 100) -> float:
@@ -118,9 +126,19 @@ def shell_time(args: list[str]) -> tuple[float, dict]:
         return wall, json.loads((Path(tmp) / "run" / "summary.json").read_text())
 
 
+def purejaxrl_anchor(folder: str, python: str, seeds: int) -> dict:
+    """PureJaxRL's own ppo.py, unchanged, timed by `purejaxrl_anchor.py` in a subprocess (its own venv if given)."""
+    script = Path(__file__).parent / "purejaxrl_anchor.py"
+    out = subprocess.run([python, str(script), folder, "--seeds", str(seeds)], check=True, capture_output=True,
+                         text=True, timeout=900)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--purejaxrl", help="the purejaxrl/ folder of a PureJaxRL snapshot: time its ppo.py too")
+    ap.add_argument("--purejaxrl-python", default=sys.executable, help="interpreter with distrax, gymnax, brax")
     args = ap.parse_args()
     out = {"device": f"{jax.devices()[0].device_kind} ({jax.default_backend()}), {platform.processor() or platform.machine()}",
            "jax": jax.__version__}
@@ -137,15 +155,21 @@ def main() -> None:
     pj8 = time_training(["env=cartpole", "num_seeds=8"] + PUREJAXRL_CARTPOLE)
     out["purejaxrl_config_cartpole_8_seeds"] = {k: pj8[k] for k in ("compile_s", "train_s", "env_steps_per_s")}
     out["purejaxrl_config_cartpole_8_seeds"]["train_s_ratio_to_1_seed"] = pj8["train_s"] / pj["train_s"]
+    ours = time_training(["env=cartpole"] + OURS_ON_PUREJAXRL_BUDGET)
+    out["ours_1x64_on_purejaxrl_budget"] = {k: ours[k] for k in ("compile_s", "train_s", "env_steps_per_s",
+                                                                 "final_return")}
+    if args.purejaxrl:
+        out["purejaxrl_itself"] = {f"{n}_seeds": purejaxrl_anchor(args.purejaxrl, args.purejaxrl_python, n)
+                                   for n in (1, 8)}
 
     solve = {}
     for label, overrides, threshold in [
-        ("cartpole, defaults, 1 seed", ["env=cartpole"], 475),
-        ("cartpole, defaults, 8 seeds", ["env=cartpole", "num_seeds=8"], 475),
+        ("cartpole, our defaults (1x64), 1 seed", ["env=cartpole"], 475),
+        ("cartpole, our defaults (1x64), 8 seeds", ["env=cartpole", "num_seeds=8"], 475),
         ("cartpole, PureJaxRL config, 1 seed", ["env=cartpole"] + PUREJAXRL_CARTPOLE, 475),
-        ("cartpole_mjx, defaults, 1 seed", ["env=cartpole_mjx"], 475),
-        ("inverted_pendulum, defaults, 1 seed", ["env=inverted_pendulum"], 450),
-        ("inverted_pendulum, defaults, 8 seeds", ["env=inverted_pendulum", "num_seeds=8"], 450),
+        ("cartpole_mjx, our defaults, 1 seed", ["env=cartpole_mjx"], 475),
+        ("inverted_pendulum, our defaults, 1 seed", ["env=inverted_pendulum"], 450),
+        ("inverted_pendulum, our defaults, 8 seeds", ["env=inverted_pendulum", "num_seeds=8"], 450),
     ]:
         res = pj if label.startswith("cartpole, PureJaxRL") else time_training(overrides)
         steps, seconds = first_pass(res, threshold)
@@ -174,12 +198,23 @@ def render(out: dict) -> str:
              "|---|---|"]
     lines += [f"| {k} envs | {f(v)} |" for k, v in out["raw_env_steps_per_s"].items()]
     pj, pj8 = out["purejaxrl_config_cartpole"], out["purejaxrl_config_cartpole_8_seeds"]
-    lines += ["", "| PureJaxRL's CartPole config (4x128, 4x4, 5e5 steps) | value |", "|---|---|",
+    ours = out["ours_1x64_on_purejaxrl_budget"]
+    lines += ["", "| PureJaxRL's CartPole PPO (4x128, 4x4, 5e5 steps), `preset=purejaxrl_cartpole`: "
+              "2x64 tanh actor and critic, clipped value loss | value |", "|---|---|",
               f"| compile (s) | {f(pj['compile_s'])} |", f"| train, 1 seed (s) | {f(pj['train_s'])} |",
               f"| PPO env steps/s, 1 seed | {f(pj['env_steps_per_s'])} |",
               f"| ratio to raw env at 4 envs | {pj['ratio_to_raw_env@4']:.2f} |",
               f"| train, 8 seeds (s) | {f(pj8['train_s'])} |",
               f"| 8 seeds / 1 seed | {pj8['train_s_ratio_to_1_seed']:.2f} |",
+              f"| ours (1x64 actor and critic, unclipped value loss), same budget: compile / train, 1 seed (s) | "
+              f"{f(ours['compile_s'])} / {f(ours['train_s'])} |"]
+    if "purejaxrl_itself" in out:
+        a1, a8 = out["purejaxrl_itself"]["1_seeds"], out["purejaxrl_itself"]["8_seeds"]
+        lines += [f"| PureJaxRL's own ppo.py, same run: compile / train, 1 seed (s) | {f(a1['compile_s'])} / "
+                  f"{f(a1['train_s'])} |",
+                  f"| PureJaxRL's own ppo.py: train, 8 seeds vmapped (s) | {f(a8['train_s'])} |",
+                  f"| our train throughput / PureJaxRL's, 1 seed | {a1['train_s'] / pj['train_s']:.2f}x |"]
+    lines += [
               "", "| run | threshold | env steps to it | train s to it | compile s | train s | final return |",
               "|---|---|---|---|---|---|---|"]
     for label, r in out["time_to_threshold"].items():

@@ -90,3 +90,17 @@ def test_existing_run_dir_is_refused(cli, tmp_path):
 def test_help_lists_keys(cli):
     result = cli("--help")
     assert result.returncode == 0 and "ppo.clip_eps=0.2" in result.stdout
+
+
+def test_purejaxrl_preset_is_its_network_loss_and_budget():
+    from ahpso_jax import config
+
+    cfg = config.load(["preset=purejaxrl_cartpole"])
+    assert (cfg.env, cfg.algo, cfg.total_timesteps) == ("cartpole", "ppo", 500_000)
+    assert list(cfg.network.actor_hidden) == [64, 64] and list(cfg.network.critic_hidden) == [64, 64]
+    p = cfg.ppo
+    assert (p.num_envs, p.num_steps, p.update_epochs, p.num_minibatches, p.lr, p.clip_value) == (4, 128, 4, 4, 2.5e-4,
+                                                                                                  True)
+    assert config.load(["preset=purejaxrl_cartpole", "ppo.lr=1e-3"]).ppo.lr == 1e-3  # the command line wins
+    with pytest.raises(config.ConfigError, match="preset='nope' is not a preset; valid: purejaxrl_cartpole"):
+        config.load(["preset=nope"])

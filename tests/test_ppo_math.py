@@ -87,3 +87,54 @@ def test_pairwise_dot_actor_equals_the_matmul_actor_per_particle():
         got = jax.vmap(pairwise.apply)(params, obs)
         for w, g in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
             np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-6)
+
+
+def test_value_loss_unclipped_is_eq5_and_clipped_is_purejaxrls():
+    value, old, target = jnp.array([1.0, 0.0, 2.0]), jnp.array([0.5, 0.5, 0.5]), jnp.array([0.0, 1.0, 3.0])
+    assert float(ppo.value_loss(value, old, target, 0.2, False)) == (1 + 1 + 1) / 3
+    # clipped: V_clip = old + clip(V - old, +-0.2) = [0.7, 0.3, 0.7]; squared errors [0.49, 0.49, 5.29]
+    # unclipped [1, 1, 1]; max -> [1, 1, 5.29]; times 1/2
+    np.testing.assert_allclose(float(ppo.value_loss(value, old, target, 0.2, True)), 0.5 * (1 + 1 + 5.29) / 3, rtol=1e-6)
+
+
+class _P:  # the ppo config keys `loss` reads
+    clip_eps, vf_coef, ent_coef, clip_value = 0.2, 0.5, 0.01, False
+
+
+def _loss_setup():
+    import jax
+
+    from ahpso_jax import config, envs
+
+    cfg = config.load(["env=cartpole"])
+    env = envs.make("cartpole")
+    actor, critic = networks.make_actor(env, cfg.network), networks.make_critic(cfg.network)
+    key = jax.random.PRNGKey(0)
+    params = {"actor": actor.init(key, jnp.zeros(4)), "critic": critic.init(key, jnp.zeros(4))}
+    obs = jax.random.normal(key, (32, 4))
+    action = jnp.arange(32) % 2
+    old_logp = networks.log_prob(actor.apply(params["actor"], obs), action, True)
+    return params, obs, action, old_logp, actor, critic
+
+
+def test_loss_as_a_whole_signs_and_advantage_normalisation():
+    params, obs, action, old_logp, actor, critic = _loss_setup()
+    values = critic.apply(params["critic"], obs)
+    adv = jnp.linspace(-3.0, 5.0, 32)
+    mb = (obs, action, old_logp, adv, values, values)  # target = V: zero value loss
+    total, stats = ppo.loss(params, mb, actor, critic, True, _P)
+    # at the sampling policy ratio = 1, so the surrogate is the mean normalised advantage, 0
+    assert abs(float(stats["policy_loss"])) < 1e-6 and float(stats["value_loss"]) == 0.0
+    assert float(stats["approx_kl"]) == 0.0 and float(stats["clip_frac"]) == 0.0
+    np.testing.assert_allclose(float(total), -_P.ent_coef * float(stats["entropy"]), rtol=1e-5)
+    # normalised per minibatch: scaling and shifting the advantages changes nothing
+    _, stats2 = ppo.loss(params, (obs, action, old_logp, 10 * adv + 7, values, values), actor, critic, True, _P)
+    np.testing.assert_allclose(float(stats2["policy_loss"]), float(stats["policy_loss"]), atol=1e-6)
+    # raising the log-prob of actions with positive advantage lowers the loss (it is minimised)
+    tilted = old_logp - 0.05 * jnp.sign(adv - adv.mean())  # as if the policy already favoured them
+    _, stats3 = ppo.loss(params, (obs, action, tilted, adv, values, values), actor, critic, True, _P)
+    assert float(stats3["policy_loss"]) < float(stats["policy_loss"])
+    # a value target above V gives a positive value loss, weighted by vf_coef in the total
+    total4, stats4 = ppo.loss(params, (obs, action, old_logp, adv, values + 2.0, values), actor, critic, True, _P)
+    np.testing.assert_allclose(float(stats4["value_loss"]), 4.0, rtol=1e-5)
+    np.testing.assert_allclose(float(total4) - float(total), _P.vf_coef * 4.0, rtol=1e-4)
