@@ -234,16 +234,37 @@ def validate(cfg) -> None:
         _require(cfg.total_timesteps >= batch * s.interval,
                  f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * ppo.num_steps * swarm.interval"
                  f" = {batch * s.interval} (one AHPSO-PPO cycle)")
+    for key in ("ent_coef", "vf_coef"):
+        _require(p[key] >= 0, f"ppo.{key}={p[key]} must be >= 0")
+    # Table 1's schedules run from the first value to the second (eq 8-10)
+    for low, high in (("w_min", "w_max"), ("c1_min", "c1_max"), ("c2_min", "c2_max")):
+        _require(s[low] <= s[high], f"swarm.{low}={s[low]} must be <= swarm.{high}={s[high]}")
     d = cfg.ddpg
     for key in ("num_envs", "updates_per_step", "batch_size", "buffer_size"):
         _require(d[key] >= 1, f"ddpg.{key}={d[key]} must be >= 1")
+    _require(0 < d.tau <= 1, f"ddpg.tau={d.tau} must be in (0, 1]")
+    _require(0 < d.gamma <= 1, f"ddpg.gamma={d.gamma} must be in (0, 1]")
+    _require(d.noise >= 0, f"ddpg.noise={d.noise} must be >= 0")
+    for key in ("actor_lr", "critic_lr"):
+        _require(d[key] > 0, f"ddpg.{key}={d[key]} must be > 0")
+    _require(d.warmup_steps >= 0, f"ddpg.warmup_steps={d.warmup_steps} must be >= 0")
+    # relations between keys: values that are fine alone but not together
+    _require(d.batch_size <= d.buffer_size,
+             f"ddpg.batch_size={d.batch_size} must be <= ddpg.buffer_size={d.buffer_size} (a batch is drawn from the buffer)")
+    _require(d.buffer_size >= d.num_envs,
+             f"ddpg.buffer_size={d.buffer_size} must be >= ddpg.num_envs={d.num_envs} (one vector step's writes)")
     if cfg.algo == "ddpg":
         _require(batch % d.num_envs == 0,
                  f"ddpg.num_envs={d.num_envs} must divide ppo.num_envs * ppo.num_steps = {batch} (one iteration)")
-    _require(0 < d.tau <= 1, f"ddpg.tau={d.tau} must be in (0, 1]")
+        _require(d.warmup_steps < cfg.total_timesteps,
+                 f"ddpg.warmup_steps={d.warmup_steps} must be < total_timesteps={cfg.total_timesteps} "
+                 f"(no update would ever run)")
+    for group, keys in (("network", ("actor_hidden", "critic_hidden")), ("ddpg", ("actor_hidden", "critic_hidden"))):
+        for key in keys:
+            widths = list(cfg[group][key])
+            _require(all(w >= 1 for w in widths), f"{group}.{key}={widths} must be positive widths")
     for key in ("actor_hidden", "critic_hidden"):
-        widths = list(cfg.network[key])
-        _require(all(w >= 1 for w in widths), f"network.{key}={widths} must be positive widths")
+        _require(len(cfg.ddpg[key]) >= 1, f"ddpg.{key}=[] must have at least one hidden layer")
 
 
 def from_container(data: dict) -> DictConfig:

@@ -68,6 +68,18 @@ def test_continuous_policy_is_in_env_units(cli, tmp_path):
     (["num_seeds=0"], "num_seeds=0 must be >= 1"),
     (["ppo.lr=-1"], "ppo.lr=-1.0 must be > 0"),
     (["ppo"], "bad argument 'ppo': overrides are key=value"),
+    (["preset=nope"], "preset='nope' is not a preset; valid: purejaxrl_cartpole"),
+    # relations between keys
+    (["algo=ddpg", "env=inverted_pendulum", "ddpg.batch_size=1000000"],
+     "ddpg.batch_size=1000000 must be <= ddpg.buffer_size=100000"),
+    (["algo=ddpg", "ddpg.buffer_size=8", "ddpg.batch_size=8"], "ddpg.buffer_size=8 must be >= ddpg.num_envs=16"),
+    (["algo=ddpg", "total_timesteps=4096", "ddpg.warmup_steps=4096"],
+     "ddpg.warmup_steps=4096 must be < total_timesteps=4096"),
+    (["swarm.w_min=0.95"], "swarm.w_min=0.95 must be <= swarm.w_max=0.9"),
+    (["ddpg.gamma=1.5"], "ddpg.gamma=1.5 must be in (0, 1]"),
+    (["ddpg.noise=-0.1"], "ddpg.noise=-0.1 must be >= 0"),
+    (["ddpg.actor_hidden=[]"], "ddpg.actor_hidden=[] must have at least one hidden layer"),
+    (["ddpg.critic_hidden=[0]"], "ddpg.critic_hidden=[0] must be positive widths"),
 ])
 def test_bad_input_exits_2_with_one_line(cli, tmp_path, args, message):
     result = cli(*args, "run_dir=bad")

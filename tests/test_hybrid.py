@@ -57,7 +57,30 @@ def test_after_a_phase_the_actor_is_gbest_and_no_worse_than_particle_0():
     np.testing.assert_array_equal(ravel_pytree(new_params)[0], final.gbest)
     assert float(final.gbest_fitness) <= float(history["particle0_fitness"][0])
     assert float(metrics["swarm_best_return"]) >= float(metrics["swarm_start_return"])
-    assert float(metrics["swarm_gain"]) == float(metrics["swarm_best_return"] - metrics["swarm_start_return"])
+    # swarm_start_return is the PPO actor's return on the phase's first episodes, replayed here
+    from ahpso_jax.evaluation import make_evaluate
+
+    k_run = jax.random.split(jax.random.PRNGKey(1))[1]  # run_population: (k_init, k_run)
+    k_eval = jax.random.split(k_run, (cfg.swarm.iterations, 2))[0, 0]  # state.run: iteration 0's eval key
+    replayed = make_evaluate(env, actor, deterministic=True)(params, k_eval, cfg.swarm.episodes).mean()
+    np.testing.assert_allclose(float(metrics["swarm_start_return"]), float(replayed), rtol=1e-6)
+
+
+def test_a_phase_changes_the_actor_only():
+    """Critic, optimiser state, env states and PPO's key after a cycle are those of the same cycle without the swarm."""
+    results = []
+    for iterations in (3, 0):
+        cfg = config.load(TINY + ["algo=ahpso_ppo", f"swarm.iterations={iterations}", "max_episode_steps=200"])
+        init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
+        state, _, _ = jax.jit(cycle)(init(jax.random.PRNGKey(4)))
+        results.append(state.ppo)
+    on, off = results
+    for name in ("opt_state", "env_state", "key"):
+        for a, b in zip(jax.tree.leaves(getattr(on, name)), jax.tree.leaves(getattr(off, name))):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+    for a, b in zip(jax.tree.leaves(on.params["critic"]), jax.tree.leaves(off.params["critic"])):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(ravel_pytree(on.params["actor"])[0], ravel_pytree(off.params["actor"])[0])
 
 
 def test_gaussian_actor_log_std_is_left_out_of_the_particle():

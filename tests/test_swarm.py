@@ -79,14 +79,103 @@ def test_mutation_fires_exactly_when_stagnation_reaches_k():
 
 
 def test_mutation_adds_sigma_cauchy_to_positions():
+    """The same draws with and without the mutation differ by exactly sigma * Cauchy noise, and the noise is Cauchy."""
     cfg = ahpso.AHPSOConfig(num_particles=5, stagnation_limit=1, sigma=0.1)
     state = ahpso.init(jax.random.PRNGKey(0), jnp.zeros(2), cfg)
     state = tell(tell(state, jnp.arange(5.0)), jnp.arange(5.0))  # second tell: no improvement -> stagnation 1
     d = ahpso.draw(jax.random.PRNGKey(1), state, cfg)
     moved = ahpso.move_with(state, d, cfg)
-    unmutated = state.positions + ahpso.velocities(state, d, cfg)
-    np.testing.assert_allclose(moved.positions, unmutated + 0.1 * d.cauchy, rtol=1e-6)
-    assert bool(moved.mutated) and int(moved.stagnation) == 0
+    calm = ahpso.move_with(state.replace(stagnation=jnp.int32(0)), d, cfg)  # same draws, below K
+    np.testing.assert_allclose(moved.positions - calm.positions, 0.1 * d.cauchy, rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(moved.velocities, calm.velocities)  # the jump is not a velocity
+    assert bool(moved.mutated) and int(moved.stagnation) == 0 and not bool(calm.mutated)
+    # standard Cauchy: median |X| = 1, P(|X| > 10) = 1 - 2 atan(10) / pi = 0.0635
+    big = ahpso.init(jax.random.PRNGKey(0), jnp.zeros(500), ahpso.AHPSOConfig(num_particles=20, stagnation_limit=1))
+    big = tell(tell(big, jnp.arange(20.0)), jnp.arange(20.0))
+    noise = np.abs(np.asarray(ahpso.draw(jax.random.PRNGKey(2), big, ahpso.AHPSOConfig(num_particles=20,
+                                                                                        stagnation_limit=1)).cauchy))
+    assert abs(np.median(noise) - 1.0) < 0.03 and abs((noise > 10).mean() - 0.0635) < 0.006
+
+
+def test_particle_0_is_x0_and_the_others_spread_by_init_scale():
+    x0 = jnp.linspace(-1.0, 1.0, 50)
+    state = ahpso.init(jax.random.PRNGKey(3), x0, ahpso.AHPSOConfig(num_particles=20, init_scale=0.3))
+    np.testing.assert_array_equal(state.positions[0], x0)
+    np.testing.assert_allclose(np.std(np.asarray(state.positions[1:] - x0)), 0.3, rtol=0.1)
+    assert (np.asarray(state.velocities) == 0).all()
+
+
+def test_draw_picks_a_peer_other_than_self_and_partners_from_the_right_groups():
+    cfg = ahpso.AHPSOConfig(num_particles=20)
+    n_gp = ahpso.group_sizes(20)[0]
+    state = ahpso.init(jax.random.PRNGKey(0), jnp.zeros(3), cfg)
+    fitness = jax.random.permutation(jax.random.PRNGKey(1), 20).astype(jnp.float32)
+    state = tell(state, fitness)
+    elite = np.zeros(20, np.int32)
+    elite[[3, 11]] = 2  # two elite particles
+    state = state.replace(improve_streak=jnp.asarray(elite))
+    _, rank0 = ahpso.sort_order(state.fitness)
+    rank0 = np.asarray(rank0)
+    draws = jax.vmap(lambda k: ahpso.draw(k, state, cfg))(jax.random.split(jax.random.PRNGKey(2), 500))
+    gp = rank0 < n_gp
+    peers = np.asarray(draws.gp_peer)[:, gp]
+    assert (peers != rank0[gp]).all() and (peers >= 0).all() and (peers < n_gp).all()
+    assert set(np.unique(peers[:, 0])) == set(range(n_gp)) - {rank0[gp][0]}  # every other slot gets drawn
+    for name in ("cp_gp", "bp_gp"):
+        slots = np.asarray(getattr(draws, name))
+        assert (slots >= 0).all() and (slots < n_gp).all() and len(np.unique(slots)) == n_gp, name
+    assert set(np.unique(np.asarray(draws.cp_ep))) == {3, 11}  # EP partners are elite particles only
+    assert 0.45 < np.asarray(draws.cross).mean() < 0.55  # eq 19's fair coin
+
+
+def test_bounds_put_a_leaving_coordinate_on_the_wall_with_reversed_half_velocity():
+    from ahpso_jax.swarm.state import clip_motion
+
+    x = jnp.array([[0.0, 4.0, -4.5]])
+    v = jnp.array([[1.0, 2.0, -3.0]])
+    new_x, new_v = clip_motion(x, v, v_max=2.5, x_min=-5.0, x_max=5.0)
+    np.testing.assert_allclose(new_x, [[1.0, 5.0, -5.0]])  # inside; over the top wall; v clamped to -2.5, then wall
+    np.testing.assert_allclose(new_v, [[1.0, -1.0, 1.25]])
+    free_x, free_v = clip_motion(x, v, v_max=np.inf, x_min=-np.inf, x_max=np.inf)
+    np.testing.assert_array_equal(free_x, x + v)  # unbounded: eq 7 exactly
+    np.testing.assert_array_equal(free_v, v)
+
+
+@pytest.mark.parametrize("make", [pso.PSOConfig, ahpso.AHPSOConfig])
+def test_walls_do_not_trap_particles(make):
+    """Shifted 30-D sphere in [-100, 100]: a particle on a wall comes back. With the old clamp
+    (position clipped, velocity kept) plain PSO's median was 1e4, a coordinate stuck at +-100."""
+    cfg = make(num_particles=20, iterations=1000, x_min=-100.0, x_max=100.0, v_max=40.0)
+    algo = ahpso if make is ahpso.AHPSOConfig else pso
+    shift = jax.random.uniform(jax.random.PRNGKey(0), (30,), minval=-2.0, maxval=2.0)
+    start = jax.random.uniform(jax.random.PRNGKey(1), (20, 30), minval=-100.0, maxval=100.0)
+    state = algo.init(jax.random.PRNGKey(2), jnp.zeros(30), cfg).replace(positions=start, pbest=start)
+    fitness = jax.vmap(lambda x: sphere(x - shift))
+    final, _ = jax.jit(lambda s: swarm.run(lambda _, x: fitness(x), lambda k, st: algo.move(k, st, cfg), s,
+                                           jax.random.PRNGKey(3), cfg.iterations))(state)
+    assert (np.abs(np.asarray(final.positions)) <= 100.0).all()
+    on_wall = np.isclose(np.abs(np.asarray(final.positions)), 100.0).mean()
+    assert on_wall < 0.05, on_wall
+    assert float(final.gbest_fitness) < (1e-3 if make is pso.PSOConfig else 5e3)  # the start: ~6.7e4
+
+
+def test_ahpso_as_written_diverges_unbounded_and_toward_better_does_not():
+    """docs/ahpso.md, "Divergence": eq 15 pushes the better GP particle away from its peer with no
+    random factor, and Table 1's first w, c1, c2 are outside PSO's stability region, so an
+    unbounded swarm flies apart (30-D Rastrigin from x0 = 3). `eq15_toward_better` keeps it bounded."""
+    from ahpso_jax.swarm.trig import cos_2pi
+
+    rastrigin_poly = lambda x: 10.0 * x.size + jnp.sum(x**2 - 10.0 * cos_2pi(x))
+    x0 = jnp.full((30,), 3.0)
+
+    def spread(cfg):
+        final, _ = jax.jit(lambda k: swarm.run_population(lambda _, x: jax.vmap(rastrigin_poly)(x), x0, k, cfg))(
+            jax.random.PRNGKey(0))
+        return float(np.median(np.linalg.norm(np.asarray(final.positions) - np.asarray(x0), axis=1)))
+
+    assert spread(ahpso.AHPSOConfig(iterations=300, init_scale=1.0)) > 1e6
+    assert spread(ahpso.AHPSOConfig(iterations=1000, init_scale=1.0, eq15_toward_better=True)) < 1e3
+    assert spread(pso.PSOConfig(iterations=300, init_scale=1.0)) < 50
 
 
 @pytest.mark.parametrize("algo, cfg", [(ahpso, ahpso.AHPSOConfig(**BOUNDED)), (pso, pso.PSOConfig(**BOUNDED))])
@@ -178,13 +267,15 @@ def test_bp_draws_follow_the_rank_weights():
     np.testing.assert_allclose(freq, ahpso.rank_weights(4), atol=0.01)
 
 
-@pytest.mark.parametrize("cfg, tolerance", [(ahpso.AHPSOConfig(iterations=300, **BOUNDED), 0.5),
-                                            (pso.PSOConfig(iterations=300, **BOUNDED), 1e-3)])
-def test_both_reach_near_zero_on_10d_sphere(cfg, tolerance):
-    """From f = 40 (x0 = 2 in every dimension). Plain PSO refines to ~0. AHPSO, as the paper
-    writes it, stalls near 0.1: its GP rule (eq 15) always pushes the best particle away from
-    its peer, and eq 13 with c2 > 2 overshoots, so the swarm keeps a spread of that size
-    (measured 0.06-0.25 after 300 to 3000 iterations). Stated, not tuned away."""
-    _, best_f, _ = jax.jit(swarm.minimize, static_argnums=(0, 3))(sphere, jnp.full((10,), 2.0),
-                                                                   jax.random.PRNGKey(0), cfg)
-    assert float(best_f) < tolerance, float(best_f)
+def test_pso_refines_the_10d_sphere_and_ahpso_as_written_stalls_where_stated():
+    """From f = 40 (x0 = 2 in every dimension), bounded. Plain PSO refines to ~0. AHPSO, as the
+    paper writes it, keeps a spread around its best particles (eq 15 pushes the best away from
+    its peer; eq 13 with c2 > 2 overshoots) and stalls near 0.1: docs/ahpso.md states this, so
+    the test pins it between bounds that a change in either direction would cross."""
+    minimize = jax.jit(swarm.minimize, static_argnums=(0, 3))
+    _, best_pso, _ = minimize(sphere, jnp.full((10,), 2.0), jax.random.PRNGKey(0), pso.PSOConfig(iterations=300,
+                                                                                                 **BOUNDED))
+    assert float(best_pso) < 1e-3
+    finals = [float(minimize(sphere, jnp.full((10,), 2.0), jax.random.PRNGKey(k),
+                             ahpso.AHPSOConfig(iterations=300, **BOUNDED))[1]) for k in range(5)]
+    assert 1e-3 < np.median(finals) < 0.5, finals

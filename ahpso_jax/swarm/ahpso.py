@@ -22,9 +22,10 @@ positions (see `state.py` for the protocol):
 5. BP (eq 11-14): v = w v + c2 (x_j - x_i) with j a GP particle drawn with the
    rank weights W_j = exp(-(rank_j - 1) / (2 alpha)) / sqrt(2 pi alpha), rho_j
    = W_j / sum W (alpha = |GP|, rank 1 = best).
-6. Bounds: velocities clipped to [-v_max, v_max], then positions to [x_min,
-   x_max] (eq 6's bounds; Table 1 gives none, so the defaults are unbounded and
-   the benchmarks and the hybrid set their own).
+6. Bounds: velocities clipped to [-v_max, v_max], then positions confined to
+   [x_min, x_max] SPSO-2011's way (on the wall, that velocity component
+   -0.5 v; `state.clip_motion`). Eq 6 names the bounds, Table 1 gives none,
+   so the defaults are unbounded and the benchmarks and the hybrid set their own.
 7. Mutation (eq 20-21): when the stagnation counter (consecutive tells without
    a gbest improvement) reaches K = `stagnation_limit`, every particle's
    *position* gets sigma * Cauchy(0, 1) noise per dimension and the counter
@@ -33,7 +34,8 @@ positions (see `state.py` for the protocol):
    evaluated at the next tell like any other move. Particle 0 is not exempt.
 
 r1, r2 are drawn per particle and dimension (eq 17's v_id notation). Eq 13 and
-15 have no random factor and get none.
+15 have no random factor and get none, unless `eq13_random` / `eq15_random`
+(not the paper; off by default) put r2 in them.
 """
 
 from __future__ import annotations
@@ -69,6 +71,14 @@ class AHPSOConfig:
     v_max: float = math.inf
     x_min: float = -math.inf
     x_max: float = math.inf
+    # Not the paper (both False = eq 13 and 15 as written): a uniform factor r2 per dimension in
+    # eq 13 (BP) / eq 15 (GP), as eq 6 and 17 have. See docs/ahpso.md for what each changes.
+    eq13_random: bool = False
+    eq15_random: bool = False
+    # Not the paper: a GP particle whose peer is better moves toward it, v = w v + c2 r2 (x_peer - x)
+    # (the text's "high-quality particles learn from superior peers"); otherwise eq 6. As written,
+    # eq 15 pushes the better particle away from the worse, which makes an unbounded swarm diverge.
+    eq15_toward_better: bool = False
 
     def __post_init__(self):
         if self.num_particles < 3:
@@ -188,14 +198,19 @@ def velocities(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> jax.Array:
     x_partner = x[partner]
 
     canonical = w * v + c1 * d.r1 * (p - x) + c2 * d.r2 * (state.gbest[None] - x)  # eq 6
-    better = (f < f[partner]) & (n_gp > 1)
-    v_gp = jnp.where(better[:, None], w * v + c2 * (x - x_partner), canonical)  # eq 15 or eq 6
+    if cfg.eq15_toward_better:  # not the paper: learn from a better peer, else eq 6
+        worse = (f[partner] < f) & (n_gp > 1)
+        v_gp = jnp.where(worse[:, None], w * v + c2 * d.r2 * (x_partner - x), canonical)
+    else:
+        better = (f < f[partner]) & (n_gp > 1)
+        r15 = d.r2 if cfg.eq15_random else 1.0  # r2 is unused by a particle that takes eq 15
+        v_gp = jnp.where(better[:, None], w * v + c2 * r15 * (x - x_partner), canonical)  # eq 15 or eq 6
 
     has_ep = (state.improve_streak >= cfg.elite_streak).any()
     m = jnp.where(d.cross & has_ep, x[d.cp_ep], x_partner)  # eq 19: EP side or GP side
     v_cp = w * v + c1 * d.r1 * (p - x) + c2 * d.r2 * (m - x)  # eq 17
 
-    v_bp = w * v + c2 * (x_partner - x)  # eq 13
+    v_bp = w * v + c2 * (d.r2 if cfg.eq13_random else 1.0) * (x_partner - x)  # eq 13 (r2 unused otherwise)
 
     return jnp.where(in_gp[:, None], v_gp, jnp.where(in_bp[:, None], v_bp, v_cp))
 

@@ -86,9 +86,19 @@ def tell(state: SwarmState, fitness: jax.Array) -> SwarmState:
 
 
 def clip_motion(positions, velocities, v_max: float, x_min: float, x_max: float):
-    """Velocity clamp to [-v_max, v_max] (eq 6's [v_min, v_max]), then position clamp (eq 7's [x_min, x_max])."""
+    """Eq 7 within eq 6's bounds: velocity clamp to [-v_max, v_max], then SPSO-2011's confinement.
+
+    A coordinate that would leave [x_min, x_max] is put on the wall and its
+    velocity component becomes -0.5 v (Clerc's SPSO 2011). A plain position
+    clamp that keeps v would leave the particle pushing against the wall with
+    its full velocity, so most of a swarm piles up on the walls (plain PSO's
+    median on the 30-D sphere was 1e4: a coordinate stuck at +-100). With
+    unbounded positions (the defaults, the hybrid) this is eq 7 exactly.
+    """
     velocities = jnp.clip(velocities, -v_max, v_max)
-    return jnp.clip(positions + velocities, x_min, x_max), velocities
+    moved = positions + velocities
+    outside = (moved < x_min) | (moved > x_max)
+    return jnp.clip(moved, x_min, x_max), jnp.where(outside, -0.5 * velocities, velocities)
 
 
 def run(evaluate: Callable, move: Callable, state: SwarmState, key, iterations: int):
