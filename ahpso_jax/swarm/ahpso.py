@@ -54,7 +54,13 @@ from ahpso_jax.swarm.state import SwarmState
 
 @dataclasses.dataclass(frozen=True)
 class AHPSOConfig:
-    """Table 1 defaults. Hashable, so it can be a static argument of `jax.jit`."""
+    """Table 1 defaults. Hashable, so it can be a static argument of `jax.jit`.
+
+    Unbounded (the defaults), AHPSO as written flies apart: eq 15 repels the
+    better GP particle from its peer, and Table 1's first w, c1, c2 are outside
+    PSO's stability region (docs/ahpso.md, "Divergence"). Set `v_max` (and
+    `x_min`/`x_max`) for your problem, as the benchmark and the hybrid do.
+    """
 
     num_particles: int = 20
     iterations: int = 20  # T: evaluations of the whole swarm per run
