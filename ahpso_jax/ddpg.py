@@ -122,8 +122,13 @@ def polyak(target, online, tau: float):
 
 
 def critic_targets(reward, terminated, next_q, gamma: float):
-    """y = r + gamma (1 - terminated) Q'(s', mu'(s'))."""
-    return reward + gamma * (1.0 - terminated) * next_q
+    """y = r + gamma (1 - terminated) Q'(s', mu'(s')), with the bootstrap *selected* away at termination.
+
+    The MJX envs end an episode when the observation goes non-finite, and that observation is
+    stored as s'; `(1 - 1) * NaN` is NaN and would poison the critic for good. For finite values
+    this is bit-identical to the product form.
+    """
+    return reward + jnp.where(terminated > 0, 0.0, gamma * next_q)
 
 
 @struct.dataclass

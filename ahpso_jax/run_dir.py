@@ -20,6 +20,7 @@ import csv
 import json
 import os
 import shutil
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -36,7 +37,9 @@ PARAMS_FILE = "params.msgpack"
 
 
 def default_run_dir(cfg) -> Path:
-    return Path("runs") / f"{cfg.env}-{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}"
+    """`runs/<env>-<algo>-<time>-s<seed>-<4 random hex>`: launches in the same second (a loop over seeds
+    with `&`) get different names."""
+    return Path("runs") / f"{cfg.env}-{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}-s{cfg.seed}-{os.urandom(2).hex()}"
 
 
 def check_target(run_dir: Path) -> None:
@@ -44,25 +47,53 @@ def check_target(run_dir: Path) -> None:
         raise config_lib.ConfigError(f"run_dir={str(run_dir)!r} already exists and is not empty; choose another run_dir")
 
 
+class Staging:
+    """The staging folder (`path`) and, once complete, where the run landed (`final`)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.final: Path | None = None
+
+
+def _move_into_place(stage: Path, run_dir: Path) -> Path:
+    """Rename `stage` to `run_dir`, or to `run_dir-2`, `-3`, ... if another run took the name meanwhile.
+
+    `rename` onto an empty directory replaces it and onto a non-empty one fails, atomically,
+    so two runs finishing together cannot both land in one directory.
+    """
+    for n in range(1, 1000):
+        target = run_dir if n == 1 else run_dir.with_name(f"{run_dir.name}-{n}")
+        try:
+            os.rename(stage, target)
+            return target
+        except OSError:
+            if not target.exists():
+                raise
+    raise OSError(f"no free name next to {run_dir}")
+
+
 @contextlib.contextmanager
 def staged(run_dir: Path):
-    """Yield a staging folder; on success it becomes `run_dir`, on error `<run_dir>.failed`."""
+    """Yield a `Staging`; on success its folder becomes `run_dir` (see `_move_into_place`), on error
+    `<run_dir>.failed`."""
     run_dir = Path(run_dir)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     stage = run_dir.parent / f".{run_dir.name}.incomplete-{os.getpid()}"
     shutil.rmtree(stage, ignore_errors=True)
     stage.mkdir()
+    staging = Staging(stage)
     try:
-        yield stage
+        yield staging
     except BaseException as err:
         (stage / "error.txt").write_text(f"{type(err).__name__}: {err}\n")
         failed = run_dir.parent / f"{run_dir.name}.failed"
         shutil.rmtree(failed, ignore_errors=True)
         stage.rename(failed)
         raise
-    if run_dir.exists():
-        run_dir.rmdir()  # check_target guaranteed it is empty
-    stage.rename(run_dir)
+    staging.final = _move_into_place(stage, run_dir)
+    if staging.final != run_dir:
+        print(f"warning: run_dir {str(run_dir)!r} was taken by another run while this one trained; "
+              f"this run's results are in {str(staging.final)!r}", file=sys.stderr)
 
 
 SHARED_COLUMNS = ("env_steps", "env_steps_ppo", "env_steps_swarm", "wall_time_s")

@@ -96,7 +96,8 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         summary["swarm_phases"] = int(gains.shape[0])
         summary["swarm_gain_mean"] = float(gains.mean())  # in return units, per phase, across seeds
         summary["swarm_phases_that_improved"] = float((gains > 0).mean())
-    with run_dir_lib.staged(run_dir) as stage:
+    with run_dir_lib.staged(run_dir) as staging:
+        stage = staging.path
         run_dir_lib.write_config(stage / "config.yaml", cfg)
         run_dir_lib.write_metrics_csv(stage / "metrics.csv", metrics, seeds, shared)
         run_dir_lib.plot_learning_curve(stage / "learning_curve.png", metrics["return_mean"], shared,
@@ -104,7 +105,7 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         run_dir_lib.save_params(stage / run_dir_lib.PARAMS_FILE, trainer.params_of(state))
         summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
         run_dir_lib.write_summary(stage / "summary.json", summary)
-    summary["run_dir"] = str(run_dir)
+    summary["run_dir"] = str(staging.final)
     return summary
 
 

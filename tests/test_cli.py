@@ -116,3 +116,27 @@ def test_purejaxrl_preset_is_its_network_loss_and_budget():
     assert config.load(["preset=purejaxrl_cartpole", "ppo.lr=1e-3"]).ppo.lr == 1e-3  # the command line wins
     with pytest.raises(config.ConfigError, match="preset='nope' is not a preset; valid: purejaxrl_cartpole"):
         config.load(["preset=nope"])
+
+
+def test_parallel_launches_get_their_own_run_dirs(tmp_path):
+    """Two runs started together: default names differ; two runs given the same run_dir both land, never hidden."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    def launch(*args):
+        return subprocess.Popen([sys.executable, "-m", "ahpso_jax.train", *TINY, "progress=false", *args], cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+
+    for args in ([["seed=0"], ["seed=0"]], [["run_dir=same"], ["run_dir=same"]]):
+        procs = [launch(*a) for a in args]
+        outs = [p.communicate(timeout=300) for p in procs]
+        assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]
+        assert not any("Traceback" in err for _, err in outs)
+    defaults = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    assert len(defaults) == 2 and all(name.startswith("cartpole-ppo-") for name in defaults)
+    assert (tmp_path / "same" / "summary.json").exists() and (tmp_path / "same-2" / "summary.json").exists()
+    assert not list(tmp_path.glob(".*incomplete*")) and not list((tmp_path / "runs").glob(".*"))
+    assert "warning: run_dir 'same' was taken by another run" in "".join(err for _, err in outs)

@@ -66,3 +66,16 @@ def test_ddpg_solves_inverted_pendulum(trained, tmp_path):
 
     action = ahpso_jax.load_policy(tmp_path / "run")(np.zeros(4))
     assert action.shape == (1,) and -3.0 <= float(action[0]) <= 3.0
+
+
+def test_critic_target_ignores_a_non_finite_next_state_at_termination():
+    from ahpso_jax import ddpg
+
+    reward = jnp.array([1.0, 1.0, 0.5])
+    terminated = jnp.array([1.0, 0.0, 1.0])
+    next_q = jnp.array([jnp.nan, 2.0, jnp.inf])  # Q'(s') of a non-finite s' where the episode ended
+    y = np.asarray(ddpg.critic_targets(reward, terminated, next_q, 0.9))
+    np.testing.assert_allclose(y, [1.0, 1.0 + 0.9 * 2.0, 0.5])
+    finite = jnp.array([3.0, 2.0, -1.5])  # the same as the product form wherever values are finite
+    np.testing.assert_array_equal(ddpg.critic_targets(reward, terminated, finite, 0.9),
+                                  reward + 0.9 * (1.0 - terminated) * finite)

@@ -9,6 +9,9 @@ against Brax's `inverted_pendulum` step for step.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import sys
 from importlib import resources
 
 import jax
@@ -17,10 +20,29 @@ from flax import struct
 
 from ahpso_jax.envs.core import Env
 
+# mujoco-mjx probes its optional Warp backend at import and prints these two lines to stdout
+# when Warp is absent (it is: we step MJX's JAX backend). A new user reads them as errors.
+_WARP_PROBE = ("Failed to import warp:", "Failed to import mujoco_warp:")
+
+
+def _import_mjx():
+    """`mujoco.mjx`, imported with exactly the Warp probe's two lines silenced; any other output passes."""
+    if "mujoco.mjx" not in sys.modules:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            import mujoco.mjx  # noqa: F401
+        for line in out.getvalue().splitlines():
+            if not line.startswith(_WARP_PROBE):
+                print(line)
+    from mujoco import mjx
+
+    return mjx
+
 
 def _load_model(filename: str):
     import mujoco
-    from mujoco import mjx
+
+    mjx = _import_mjx()
 
     xml = resources.files("ahpso_jax.envs").joinpath("assets", filename).read_text()
     return mjx.put_model(mujoco.MjModel.from_xml_string(xml))
@@ -39,7 +61,7 @@ class PhysicsState:
 
 def _mjx_step(model, state: PhysicsState, ctrl, n_frames: int) -> PhysicsState:
     """`n_frames` MJX steps under a constant control, as one scanned step (one copy to compile)."""
-    from mujoco import mjx
+    mjx = _import_mjx()
 
     template = mjx.make_data(model).replace(ctrl=ctrl)
 
