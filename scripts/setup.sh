@@ -10,7 +10,8 @@ stamp=.venv/.installed-$(sha256sum pyproject.toml | cut -c1-16)
 if [ ! -f "$stamp" ]; then
   [ -x .venv/bin/python ] || "$PY" -m venv .venv
   .venv/bin/python -m pip install --quiet --upgrade pip
-  .venv/bin/python -m pip install --quiet -e ".[test]"
+  # setuptools prints a notice about editable installs (a UserWarning in the build step): not ours to act on
+  PYTHONWARNINGS="ignore::UserWarning" .venv/bin/python -m pip install --quiet -e ".[test]"
   rm -f .venv/.installed-*
   touch "$stamp"
 fi
