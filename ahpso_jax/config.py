@@ -79,15 +79,16 @@ class DDPGConfig:
     """The DDPG baseline; an iteration spans the same env steps as a PPO iteration."""
 
     # 16 envs x 4 updates per vector step: one update per 4 transitions. Updates are DDPG's
-    # whole cost (compute-bound small matmuls on CPU), so this, a batch of 64 and a faster
-    # target (tau 0.02, lr 3e-3) reach 450 on the pendulum in ~1/3 the wall-clock of one
-    # update per transition at batch 128, in about the same env steps (experiments/bench_ddpg.py).
+    # whole cost on CPU (compute-bound small matmuls), so this, a batch of 64 and a faster
+    # target (tau 0.02, lr 3e-3) were chosen on the pendulum, on seeds 0-2, over one update
+    # per transition at batch 128 (4.9 s to 450 then; the sweep is not in the repo).
     num_envs: int = 16
     updates_per_step: int = 4  # gradient updates per vector step of num_envs envs
     batch_size: int = 64
     buffer_size: int = 100_000
     warmup_steps: int = 2_000  # uniform random actions, no updates, before this many env steps
     noise: float = 0.1  # Gaussian exploration std, in [-1, 1] action units
+    random_action_prob: float = 0.0  # epsilon: a uniform random action instead (configs/cartpole.yaml sets it)
     gamma: float = 0.99
     tau: float = 0.02  # Polyak factor of the target networks
     actor_lr: float = 3.0e-3
@@ -245,6 +246,7 @@ def validate(cfg) -> None:
     _require(0 < d.tau <= 1, f"ddpg.tau={d.tau} must be in (0, 1]")
     _require(0 < d.gamma <= 1, f"ddpg.gamma={d.gamma} must be in (0, 1]")
     _require(d.noise >= 0, f"ddpg.noise={d.noise} must be >= 0")
+    _require(0 <= d.random_action_prob <= 1, f"ddpg.random_action_prob={d.random_action_prob} must be in [0, 1]")
     for key in ("actor_lr", "critic_lr"):
         _require(d[key] > 0, f"ddpg.{key}={d[key]} must be > 0")
     _require(d.warmup_steps >= 0, f"ddpg.warmup_steps={d.warmup_steps} must be >= 0")

@@ -11,7 +11,16 @@ ppo.num_steps`), so the paper's epoch axis lines up; it is
 - Actions live in [-1, 1]^A inside DDPG. Continuous envs get them scaled to
   their bounds. CartPole gets action 1 when a > 0 and 0 otherwise, the usual
   way to run DDPG on a two-action task.
-- Exploration: Gaussian noise N(0, `ddpg.noise`^2) in [-1, 1] units, clipped.
+- Exploration: Gaussian noise N(0, `ddpg.noise`^2) in [-1, 1] units, clipped;
+  and, with probability `ddpg.random_action_prob` per env step, a uniform
+  random action instead (epsilon-random). The second is what a discrete task
+  needs: CartPole's action is the sign of a tanh output that saturates near
+  +-1, where 0.1 noise almost never flips it (60% of the last 100k stored
+  actions had |a| > 0.9 after 150k steps), so Gaussian noise alone explores
+  little; an epsilon-random action flips it half the time.
+  `configs/cartpole.yaml` sets it to 0.2 (chosen on seeds 100-107:
+  experiments/tune_ddpg_cartpole.py; within DDPG's seed spread there).
+- The output layer starts at U[-3e-3, 3e-3] (Lillicrap et al.), weights and bias.
 - Critic target: r + gamma (1 - terminated) Q'(s', mu'(s')), where s' is the
   state the step reached before any auto-reset, so it bootstraps through
   truncation and stops only at termination.
@@ -32,6 +41,11 @@ from flax import struct
 from ahpso_jax.envs import Env, EnvState
 
 
+def symmetric_uniform(scale: float):
+    """U[-scale, scale) (flax's `uniform(scale)` is U[0, scale): every output weight would start positive)."""
+    return lambda key, shape, dtype=jnp.float32: jax.random.uniform(key, shape, dtype, -scale, scale)
+
+
 class DDPGActor(nn.Module):
     """mu(s) in [-1, 1]^A (two tanh hidden layers, as the paper's DDPG).
 
@@ -49,7 +63,7 @@ class DDPGActor(nn.Module):
 
     def setup(self):
         self.layers = [nn.Dense(w) for w in self.hidden]
-        self.out = nn.Dense(self.action_size, kernel_init=nn.initializers.uniform(3e-3))
+        self.out = nn.Dense(self.action_size, kernel_init=symmetric_uniform(3e-3), bias_init=symmetric_uniform(3e-3))
 
     def unit(self, obs):
         x = obs
@@ -193,11 +207,11 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
         return state, (c_loss, a_loss, q_mean)
 
     def vector_step(state: DDPGState, xs):
-        noise, random_action, reset, u_sample = xs
+        noise, random_action, explore, reset, u_sample = xs
         obs = state.env_state.obs
         a = actor.apply(state.actor, obs, method=DDPGActor.unit)
         a = jnp.clip(a + d.noise * noise, -1.0, 1.0)
-        a = jnp.where(state.steps < d.warmup_steps, random_action, a)
+        a = jnp.where((state.steps < d.warmup_steps) | explore[:, None], random_action, a)
         env_action = to_env_action(a, env.action_low, env.action_high, env.discrete)
         env_state, so = jax.vmap(env.step_with_reset)(state.env_state, env_action, reset)
         buf = buffer_add(state.buffer, obs, a, so.reward, so.final_obs, so.terminated.astype(jnp.float32))
@@ -226,8 +240,11 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
         """
         key, k_noise, k_random, k_reset, k_sample = jax.random.split(state.key, 5)
         shape = (vector_steps, d.num_envs, A)
+        # the epsilon coin has a key of its own (fold_in), so the other draws are the same with it on or off
+        explore = (jax.random.uniform(jax.random.fold_in(k_random, 1), (vector_steps, d.num_envs)) < d.random_action_prob
+                   if d.random_action_prob > 0 else jnp.zeros((vector_steps, d.num_envs), bool))
         xs = (jax.random.normal(k_noise, shape),
-              jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0),
+              jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0), explore,
               jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (vector_steps, d.num_envs))),
               jax.random.uniform(k_sample, (vector_steps, d.updates_per_step, d.batch_size)))
         state, (losses, episodes, return_sum) = jax.lax.scan(vector_step, state.replace(key=key), xs)

@@ -79,3 +79,56 @@ def test_critic_target_ignores_a_non_finite_next_state_at_termination():
     finite = jnp.array([3.0, 2.0, -1.5])  # the same as the product form wherever values are finite
     np.testing.assert_array_equal(ddpg.critic_targets(reward, terminated, finite, 0.9),
                                   reward + 0.9 * (1.0 - terminated) * finite)
+
+
+def _marked_env():
+    """A fake env whose steps can be read back from the buffer: obs = (t, last action), reward = t,
+    terminated when the action > 0.9, truncated at 3 steps; reset observations are (-1000, -1000)."""
+    from ahpso_jax.envs.core import Env
+
+    def core_reset(key):
+        return jnp.float32(0.0), jnp.array([-1000.0, -1000.0])
+
+    def core_step(t, action):
+        t = t + 1.0
+        return t, jnp.stack([t, action[0]]), t, action[0] > 0.9
+
+    return Env("marked", 2, 1, None, -1.0, 1.0, 3, core_reset, core_step)
+
+
+def test_buffer_rows_hold_the_step_before_reset_and_terminated_not_done():
+    """Fails if the update were fed the reset observation instead of final_obs, or done instead of
+    terminated, or if a row's obs, action, reward and next obs came from different steps."""
+    cfg = config.load(["algo=ddpg", "env=inverted_pendulum", "total_timesteps=512", "ppo.num_envs=8",
+                       "ppo.num_steps=64", "ddpg.num_envs=8", "ddpg.warmup_steps=511", "ddpg.batch_size=8"])
+    init, iteration = ddpg.make_ddpg(_marked_env(), cfg, 1)
+    state, _ = jax.jit(iteration)(init(jax.random.PRNGKey(0)))
+    b = jax.tree.map(np.asarray, state.buffer)
+    n = int(b.size)
+    obs, action, reward, next_obs, terminated = b.obs[:n], b.action[:n, 0], b.reward[:n], b.next_obs[:n], b.terminated[:n]
+    first = obs[:, 0] == -1000.0  # rows whose obs is a reset observation
+    assert first.any() and (~first).any()
+    np.testing.assert_array_equal(next_obs[:, 0], np.where(first, 0.0, obs[:, 0]) + 1.0)  # final obs, never a reset
+    np.testing.assert_array_equal(next_obs[:, 1], action)  # the action taken in this row's step
+    np.testing.assert_array_equal(reward, next_obs[:, 0])
+    np.testing.assert_array_equal(terminated, (action > 0.9).astype(np.float32))
+    truncated = (next_obs[:, 0] == 3.0) & (action <= 0.9)
+    assert truncated.any() and (terminated[truncated] == 0).all()  # time limits are not terminations
+
+
+def test_output_layer_starts_symmetric():
+    actor = ddpg.DDPGActor((64, 64), 1, False)
+    out = actor.init(jax.random.PRNGKey(0), jnp.zeros(4))["params"]["out"]
+    w = np.asarray(out["kernel"])
+    assert np.abs(w).max() <= 3e-3 and (w < 0).mean() > 0.3 and (w > 0).mean() > 0.3
+
+
+def test_discrete_ddpg_trains_and_its_policy_loads(trained, tmp_path):
+    summary = trained("algo=ddpg", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32",
+                      "ddpg.warmup_steps=512", "eval_episodes=2", "ddpg.random_action_prob=0.1")
+    assert summary["algo"] == "ddpg" and len(summary["final_return"]) == 1
+    import ahpso_jax
+
+    policy = ahpso_jax.load_policy(tmp_path / "run")
+    action = policy(np.zeros(4))
+    assert isinstance(action, int) and action in (0, 1)
