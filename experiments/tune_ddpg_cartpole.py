@@ -14,6 +14,7 @@ chosen setting.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from ahpso_jax import host_devices
@@ -55,8 +56,6 @@ def main():
         trainer = training.make_train(cfg)
         keys = training.seed_keys(cfg)
         compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
-        import time
-
         t0 = time.perf_counter()
         state, _, final = jax.block_until_ready(compiled(keys))
         seconds = time.perf_counter() - t0

@@ -120,6 +120,7 @@ def test_purejaxrl_preset_is_its_network_loss_and_budget():
 
 def test_parallel_launches_get_their_own_run_dirs(tmp_path):
     """Two runs started together: default names differ; two runs given the same run_dir both land, never hidden."""
+    import os
     import subprocess
     import sys
 
@@ -128,7 +129,7 @@ def test_parallel_launches_get_their_own_run_dirs(tmp_path):
     def launch(*args):
         return subprocess.Popen([sys.executable, "-m", "ahpso_jax.train", *TINY, "progress=false", *args], cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+                                env={**os.environ, "PYTHONPATH": str(ROOT)})
 
     for args in ([["seed=0"], ["seed=0"]], [["run_dir=same"], ["run_dir=same"]]):
         procs = [launch(*a) for a in args]

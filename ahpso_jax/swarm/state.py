@@ -18,6 +18,7 @@ evaluations. Fitness is minimised; NaN counts as +inf.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import jax
@@ -97,6 +98,8 @@ def clip_motion(positions, velocities, v_max: float, x_min: float, x_max: float)
     """
     velocities = jnp.clip(velocities, -v_max, v_max)
     moved = positions + velocities
+    if x_min == -math.inf and x_max == math.inf:  # static (config floats): no walls, nothing to confine
+        return moved, velocities
     outside = (moved < x_min) | (moved > x_max)
     return jnp.clip(moved, x_min, x_max), jnp.where(outside, -0.5 * velocities, velocities)
 
