@@ -9,9 +9,10 @@ command -v "$PY" >/dev/null 2>&1 || PY=python3
 stamp=.venv/.installed-$(sha256sum pyproject.toml | cut -c1-16)
 if [ ! -f "$stamp" ]; then
   [ -x .venv/bin/python ] || "$PY" -m venv .venv
-  .venv/bin/python -m pip install --quiet --upgrade pip
+  # -qq: errors only (pip warns about this machine's own index settings on every package)
+  .venv/bin/python -m pip install -qq --upgrade pip
   # setuptools prints a notice about editable installs (a UserWarning in the build step): not ours to act on
-  PYTHONWARNINGS="ignore::UserWarning" .venv/bin/python -m pip install --quiet -e ".[test]"
+  PYTHONWARNINGS="ignore::UserWarning" .venv/bin/python -m pip install -qq -e ".[test]"
   rm -f .venv/.installed-*
   touch "$stamp"
 fi
