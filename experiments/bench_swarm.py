@@ -155,6 +155,10 @@ def main():
         w.writeheader()
         w.writerows(rows)
     fmt = lambda r: f"{r['median']:.4g} [{r['q1']:.3g}, {r['q3']:.3g}]"
+    cells = {}  # (bounds, problem, dim) -> {algo: row}
+    for r in rows:
+        cells.setdefault((r["bounds"], r["problem"], r["dim"]), {})[r["algo"]] = r
+    lowest = {cell: min(by_algo, key=lambda a: by_algo[a]["median"]) for cell, by_algo in cells.items()}
     lines = [f"# AHPSO vs PSO on shifted functions: 20 particles, {args.iterations} iterations each "
              f"({args.iterations * 20:,} evaluations), {args.seeds} seeds, whole-box start, device "
              f"{jax.devices()[0].platform}", "",
@@ -165,16 +169,12 @@ def main():
                   "| problem | D | " + " | ".join(LABELS.values()) + " | lowest |", "|---|---|---|---|---|---|"]
         for dim in dims:
             for name in problems:
-                r = {x["algo"]: x for x in rows if x["bounds"] == bounds and x["problem"] == name and x["dim"] == dim}
-                lowest = min(r, key=lambda a: r[a]["median"])
-                lines.append(f"| {name} | {dim} | " + " | ".join(fmt(r[a]) for a in LABELS) + f" | {LABELS[lowest]} |")
+                cell = (bounds, name, dim)
+                lines.append(f"| {name} | {dim} | " + " | ".join(fmt(cells[cell][a]) for a in LABELS)
+                             + f" | {LABELS[lowest[cell]]} |")
         lines.append("")
-    wins = {a: sum(1 for bounds in ("bounded", "unbounded") for dim in dims for name in problems
-                   if min(LABELS, key=lambda b: next(x["median"] for x in rows if x["bounds"] == bounds and
-                                                     x["problem"] == name and x["dim"] == dim and x["algo"] == b)) == a)
-            for a in LABELS}
-    lines += ["Lowest median, out of " + str(2 * len(dims) * len(problems)) + ": "
-              + ", ".join(f"{LABELS[a]} {n}" for a, n in wins.items()) + ".", "",
+    wins = {a: sum(1 for winner in lowest.values() if winner == a) for a in LABELS}
+    lines += [f"Lowest median, out of {len(cells)}: " + ", ".join(f"{LABELS[a]} {n}" for a, n in wins.items()) + ".", "",
               f"One swarm, 20 particles, 1,000 iterations, Rastrigin D = 500 from x = 2, bounded, after compile "
               f"(best of 5): AHPSO {single['ahpso'] * 1000:.1f} ms, PSO {single['pso'] * 1000:.1f} ms; with `jnp.cos` "
               f"in the fitness instead of `cos_2pi`: AHPSO {single_jnp_cos['ahpso'] * 1000:.1f} ms, "
