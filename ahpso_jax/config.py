@@ -107,7 +107,7 @@ class Config:
     total_timesteps: int = 500_000  # env steps of the learner's own rollouts, per seed
     max_episode_steps: Optional[int] = None  # None: the env's default (500)
     eval_episodes: int = 10  # deterministic episodes for summary.json's final_return
-    run_dir: Optional[str] = None  # None: runs/<env>-<algo>-<time>
+    run_dir: Optional[str] = None  # None: runs/<env>-<algo>-<time>-s<seed>-<4 hex>
     progress: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
