@@ -21,6 +21,8 @@ from ahpso_jax.envs import ENV_NAMES
 from ahpso_jax.swarm.ahpso import AHPSOConfig
 
 ALGOS = ("ahpso_ppo", "ppo", "ddpg")
+METHODS = ("ahpso", "pso")  # swarm.method
+ACCEPT_RULES = ("always", "verified")  # swarm.accept
 
 
 class ConfigError(ValueError):
@@ -72,6 +74,10 @@ class SwarmConfig:
     v_max: float = 0.05  # per-step velocity clamp, in parameter units
     episodes: int = 1  # M: episodes per fitness evaluation
     deterministic: bool = True  # fitness from the greedy / mean action
+    method: str = "ahpso"  # ahpso (section 3) | pso (plain PSO, Clerc-Kennedy constants: the ablation)
+    critic_update: bool = True  # section 4: the critic learns from the phase's episodes (docs/ahpso.md)
+    accept: str = "always"  # always: theta <- gbest (Algorithm 1) | verified: only if better on fresh episodes
+    accept_episodes: int = 10  # verified: episodes for gbest and for the PPO actor, the same start states
 
 
 @dataclass
@@ -227,6 +233,9 @@ def validate(cfg) -> None:
     _require(s.interval >= 1, f"swarm.interval={s.interval} must be >= 1")
     _require(s.iterations >= 0, f"swarm.iterations={s.iterations} must be >= 0 (0 switches the swarm off)")
     _require(s.episodes >= 1, f"swarm.episodes={s.episodes} must be >= 1")
+    _require(s.method in METHODS, f"swarm.method={s.method!r} is not a swarm; valid: {', '.join(METHODS)}")
+    _require(s.accept in ACCEPT_RULES, f"swarm.accept={s.accept!r} is not a rule; valid: {', '.join(ACCEPT_RULES)}")
+    _require(s.accept_episodes >= 1, f"swarm.accept_episodes={s.accept_episodes} must be >= 1")
     for key in ("stagnation_limit", "elite_streak"):
         _require(s[key] >= 1, f"swarm.{key}={s[key]} must be >= 1")
     for key in ("init_scale", "v_max", "sigma"):

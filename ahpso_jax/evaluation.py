@@ -1,44 +1,118 @@
-"""Episodic return of a policy: fixed-length, masked, vmapped episodes.
+"""Episodic return of a policy: batches of episodes that stop once every one has ended.
 
-Every episode runs exactly `env.max_episode_steps` steps (no early exit); steps
-after the first episode end are masked out. So the cost of an evaluation is
-known in advance: `num_episodes * max_episode_steps` env steps. The swarm's
-fitness (eq 6-21's f) and the final deterministic evaluation both use this.
+An evaluation plays `num_episodes` episodes side by side for at most
+`env.max_episode_steps` steps each. Steps after an episode's first end are
+masked out (the episode restarts from its own start state, so no reset is
+drawn inside the loop). The steps run in chunks of `chunk_steps` inside a
+`lax.while_loop` that stops after the first chunk in which no episode is left
+running: a batch of short episodes (a fresh policy) costs a few chunks, not
+`max_episode_steps` steps. With `chunk_steps >= max_episode_steps` it is one
+fixed-length masked scan. The results do not depend on the chunk size.
+
+Two step counts come with the returns:
+- `lengths`: the steps of each episode up to and including its end, i.e. what
+  a real environment would have served (`env_steps_swarm` in the hybrid);
+- `simulated_steps`: what was computed, whole chunks for the whole batch.
+
+The swarm's fitness (eq 6-21's f) and the final deterministic evaluation both
+use this. With `record=True` the per-step data come back too (`Episodes`), for
+the hybrid's critic update.
 """
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
+from flax import struct
 
 from ahpso_jax import networks
 from ahpso_jax.envs import Env
 
+CHUNK_STEPS = 10  # experiments/bench_hybrid.py: the fastest of 5-100 on fresh and solved actors (CPU)
 
-def make_evaluate(env: Env, actor, deterministic: bool = True):
-    """Returns `evaluate(actor_params, key, num_episodes) -> returns [num_episodes]`."""
 
-    def evaluate(actor_params, key, num_episodes: int):
+@struct.dataclass
+class Episodes:
+    """Per-step data of a batch of episodes, time-major `[steps, episodes, ...]`.
+
+    `valid` marks the steps up to and including each episode's first end; the
+    other rows are padding and carry no meaning. `final_obs`, `terminated` and
+    `done` are the env's (`envs.core.StepOutput`), for bootstrapping on truncation.
+    """
+
+    obs: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    done: jax.Array
+    final_obs: jax.Array
+    valid: jax.Array
+
+
+@struct.dataclass
+class Evaluation:
+    returns: jax.Array  # [episodes]
+    lengths: jax.Array  # [episodes] int32: steps up to and including the end
+    simulated_steps: jax.Array  # [] int32: episodes x steps computed (whole chunks)
+    episodes: Episodes | None  # with record=True
+
+
+def no_episodes(env: Env, num_episodes: int, steps: int | None = None) -> Episodes:
+    """All-padding `Episodes` [steps (default max_episode_steps), num_episodes]: nothing valid."""
+    steps = env.max_episode_steps if steps is None else steps
+    zeros = lambda *shape, dtype=jnp.float32: jnp.zeros((steps, num_episodes) + shape, dtype)
+    return Episodes(zeros(env.obs_size), zeros(), zeros(dtype=bool), zeros(dtype=bool), zeros(env.obs_size),
+                    zeros(dtype=bool))
+
+
+def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = False,
+                  chunk_steps: int = CHUNK_STEPS):
+    """Returns `evaluate(actor_params, key, num_episodes) -> Evaluation`."""
+    max_steps = env.max_episode_steps
+    chunk = min(chunk_steps, max_steps)
+    num_chunks = math.ceil(max_steps / chunk)
+    noise_size = env.num_actions if env.discrete else env.action_size
+
+    def evaluate(actor_params, key, num_episodes: int) -> Evaluation:
         k_reset, k_run = jax.random.split(key)
         start = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
-        noise_size = env.num_actions if env.discrete else env.action_size
-        noise = None if deterministic else networks.action_noise(
-            k_run, (env.max_episode_steps, num_episodes), noise_size, env.discrete)
+        # all noise is drawn up front (as for fixed-length episodes), then sliced per chunk
+        noise = None
+        if not deterministic:  # drawn for max_steps rows (as fixed-length episodes did), padded to whole chunks
+            noise = networks.action_noise(k_run, (max_steps, num_episodes), noise_size, env.discrete)
+            noise = jnp.pad(noise, [(0, num_chunks * chunk - max_steps)] + [(0, 0)] * (noise.ndim - 1))
 
         def step(carry, noise):
-            state, alive, total = carry
+            state, alive, total, length = carry
             out = actor.apply(actor_params, state.obs)
             action = networks.mode(out, env.discrete) if noise is None else networks.sample_with_noise(
                 noise, out, env.discrete)
-            # After its first end an episode is masked out, so it may restart from its own start
-            # state: no reset has to be drawn inside the loop.
-            state, so = jax.vmap(env.step_with_reset)(state, action, start)
+            next_state, so = jax.vmap(env.step_with_reset)(state, action, start)
             total = total + jnp.where(alive, so.reward, 0.0)
-            alive = alive & ~so.done
-            return (state, alive, total), None
+            length = length + alive
+            row = Episodes(state.obs, so.reward, so.terminated, so.done, so.final_obs, alive) if record else None
+            return (next_state, alive & ~so.done, total, length), row
 
-        init = (start, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)))
-        (_, _, total), _ = jax.lax.scan(step, init, noise, length=env.max_episode_steps)
-        return total
+        def run_chunk(carry):
+            episode, c, rows = carry
+            xs = None if noise is None else jax.lax.dynamic_slice_in_dim(noise, c * chunk, chunk)
+            episode, chunk_rows = jax.lax.scan(step, episode, xs, length=chunk)
+            if record:
+                rows = jax.tree.map(lambda buf, r: jax.lax.dynamic_update_slice_in_dim(buf, r, c * chunk, 0),
+                                    rows, chunk_rows)
+            return episode, c + 1, rows
+
+        def running(carry):
+            (_, alive, _, _), c, _ = carry
+            return jnp.any(alive) & (c < num_chunks)
+
+        episode = (start, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)),
+                   jnp.zeros((num_episodes,), jnp.int32))
+        rows = no_episodes(env, num_episodes, num_chunks * chunk) if record else None
+        (_, _, total, length), c, rows = jax.lax.while_loop(running, run_chunk, (episode, jnp.int32(0), rows))
+        if record:
+            rows = jax.tree.map(lambda x: x[:max_steps], rows)
+        return Evaluation(total, length, c * chunk * num_episodes, rows)
 
     return evaluate

@@ -8,23 +8,43 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   For a Gaussian actor the state-independent log-std is left out of the
   particle (it does not change a deterministic policy, so the swarm would only
   drift it); it stays PPO's.
+- the optimiser is AHPSO (`swarm.method=ahpso`, section 3) or plain PSO
+  (`pso`, Clerc-Kennedy constants) under the same interval, particles,
+  iterations, init scale and velocity clamp: the ablation.
 - fitness f = -(mean return of `swarm.episodes` episodes), deterministic
-  actions by default (`swarm.deterministic`). Episodes are fixed-length,
-  masked scans of `max_episode_steps` (no early exit), so a phase costs exactly
-  particles x episodes x max_episode_steps x iterations env steps, all counted.
-  Within one swarm iteration every particle plays from the same start states
-  (common random numbers), so their fitnesses are compared on equal terms.
-- at the end the actor becomes gbest (theta <- G_best). gbest is never worse
-  than particle 0 on the fitness it was chosen on, because particle 0's first
-  evaluation is a candidate.
-- the critic and the optimiser state go on untouched. Adam's moments are kept:
-  gbest sits within a few swarm steps of the PPO actor (velocities clipped to
-  `swarm.v_max` a step), so the moment estimates still describe the local
-  gradient scale; resetting them would restart Adam's bias correction and
-  distort the next steps' sizes for every parameter, the critic's included.
+  actions by default (`swarm.deterministic`). Within one swarm iteration every
+  particle plays from the same start states (common random numbers). Episodes
+  stop being simulated once all of the batch's have ended (`evaluation.py`);
+  a phase reports the env steps a real environment would have served
+  (`env_steps_swarm_phase`: each episode up to and including its end) and the
+  steps computed (`env_steps_swarm_simulated_phase`).
+- acceptance (`swarm.accept`): `always` is the paper's theta <- G_best. gbest
+  is never worse than particle 0 on the fitness it was chosen on (particle 0's
+  first evaluation is a candidate), but that fitness is one draw of start
+  states and gbest is the luckiest of many. `verified` plays gbest and the
+  PPO actor on `swarm.accept_episodes` fresh start states (the same for both,
+  counted as swarm steps) and adopts gbest only if its mean return there is
+  strictly higher.
+- the critic learns from the phase (`swarm.critic_update`, section 4: the
+  population "update[s] the evaluation network based on empirical data"):
+  from the episodes of the parameters that become the actor, on which they
+  were last judged (gbest's fitness episodes under `always`; the winner's
+  verification episodes under `verified`). Other particles' episodes are
+  other policies' returns: the critic is V of the actor. Targets are the
+  discounted returns-to-go, bootstrapped with V(final_obs) on truncation
+  (`ppo.gae` with lambda = 1); loss eq 5's squared error over the episodes'
+  steps; `ppo.update_epochs` full-batch steps of the critic's own Adam (lr
+  `ppo.lr`, constant; norm clip `ppo.max_grad_norm`), whose state persists
+  across phases. PPO's optimiser state is not touched.
+- Adam's moments of PPO's optimiser are kept: gbest sits within a few swarm
+  steps of the PPO actor (velocities clipped to `swarm.v_max` a step), so the
+  moment estimates still describe the local gradient scale; resetting them
+  would restart Adam's bias correction and distort the next steps' sizes.
 
 PPO's random stream is not touched by the swarm (the swarm draws from its own
-key), so `swarm.iterations=0` trains exactly as `algo=ppo` (tested bit for bit).
+key), so `swarm.iterations=0` trains exactly as `algo=ppo`, and
+`swarm.critic_update=false` with `swarm.accept=always` exactly as the hybrid
+before either existed (tested bit for bit).
 """
 
 from __future__ import annotations
@@ -34,14 +54,19 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import optax
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
 from ahpso_jax import networks, ppo, swarm
 from ahpso_jax.envs import Env
-from ahpso_jax.evaluation import make_evaluate
+from ahpso_jax.evaluation import CHUNK_STEPS, Episodes, make_evaluate, no_episodes
 
-PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations")
+# per phase, NaN on iterations without one
+PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
+                 "swarm_verified_gain", "swarm_value_loss", "swarm_value_loss_after")
+# per phase, 0 on iterations without one
+STEP_METRICS = ("env_steps_swarm_phase", "env_steps_swarm_simulated_phase")
 SWARM_KEY_SALT = 0x5A4B  # the swarm's stream: fold_in(seed key, salt); PPO's own split is unchanged
 
 
@@ -49,14 +74,28 @@ SWARM_KEY_SALT = 0x5A4B  # the swarm's stream: fold_in(seed key, salt); PPO's ow
 class HybridState:
     ppo: ppo.PPOState
     swarm_key: jax.Array
+    critic_opt_state: Any  # the critic's own Adam, for the phase's value steps
 
 
-def swarm_config(cfg) -> swarm.AHPSOConfig:
-    """The optimiser's config from the CLI's `swarm.*` keys of the same names (bounds stay unbounded)."""
-    names = {f.name for f in dataclasses.fields(swarm.AHPSOConfig)} & set(cfg.swarm)
-    values = {name: cfg.swarm[name] for name in names}
+@struct.dataclass
+class Phase:
+    """What a phase returns: new actor and critic params, the critic's optimiser state, metrics
+    (PHASE_METRICS + STEP_METRICS), and the swarm's final state and per-iteration history."""
+
+    params: Any
+    critic_opt_state: Any
+    metrics: dict
+    swarm: swarm.SwarmState
+    history: dict
+
+
+def swarm_config(swarm_cfg):
+    """The optimiser's config from the `swarm.*` keys of the same names (bounds stay unbounded)."""
+    cls = swarm.AHPSOConfig if swarm_cfg.method == "ahpso" else swarm.PSOConfig
+    names = {f.name for f in dataclasses.fields(cls)} & set(swarm_cfg)
+    values = {name: swarm_cfg[name] for name in names}
     values["iterations"] = max(1, values["iterations"])  # 0 switches the phase off; the config needs >= 1
-    return swarm.AHPSOConfig(**values)
+    return cls(**values)
 
 
 def split_log_std(actor_params) -> tuple[Any, Any]:
@@ -72,56 +111,141 @@ def join_log_std(swarmed, log_std):
     return {"params": {**swarmed["params"], "log_std": log_std}}
 
 
-def swarm_env_steps_per_phase(env: Env, cfg) -> int:
-    s = cfg.swarm
-    return s.num_particles * s.episodes * env.max_episode_steps * s.iterations
+def make_critic_update(critic, ppo_cfg):
+    """Returns (optimizer, update): `update(critic_params, opt_state, episodes) -> (params, opt_state,
+    loss before, loss after)`: value regression on `Episodes` toward their returns-to-go (eq 5's
+    value term), truncation bootstrapped as in PPO's GAE."""
+    optimizer = optax.chain(optax.clip_by_global_norm(ppo_cfg.max_grad_norm), optax.adam(ppo_cfg.lr, eps=1e-5))
+
+    def update(params, opt_state, ep: Episodes):
+        values = critic.apply(params, ep.obs)
+        next_values = critic.apply(params, ep.final_obs)
+        _, targets = ppo.gae(ep.reward, values, next_values, ep.terminated.astype(jnp.float32),
+                             ep.done.astype(jnp.float32), ppo_cfg.gamma, 1.0)
+        weight = ep.valid.astype(jnp.float32)
+        weight = weight / jnp.maximum(weight.sum(), 1.0)
+        value_loss = lambda p: (weight * (critic.apply(p, ep.obs) - targets) ** 2).sum()
+
+        def step(carry, _):
+            params, opt_state = carry
+            loss, grads = jax.value_and_grad(value_loss)(params)
+            updates, opt_state = optimizer.update(grads, opt_state, params)
+            return (optax.apply_updates(params, updates), opt_state), loss
+
+        (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), None, ppo_cfg.update_epochs)
+        return params, opt_state, losses[0], value_loss(params)
+
+    return optimizer, update
 
 
-def make_hybrid(env: Env, cfg, num_iterations: int):
+def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int = CHUNK_STEPS):
     """Returns (init, cycle, phase).
 
     `cycle(state) -> (state, per-iteration PPO metrics [interval], phase metrics)`;
-    `phase(actor_params, key) -> (new actor params, phase metrics, final SwarmState, history)`.
+    `phase(params, critic_opt_state, key) -> Phase`, `params` = {"actor", "critic"}.
+    `chunk_steps`: see `evaluation.py` (a benchmark knob; results do not depend on it).
     """
+    s = cfg.swarm
     ppo_init, ppo_iteration = ppo.make_ppo(env, cfg, num_iterations)
-    actor = networks.make_actor(env, cfg.network)
     # each particle has its own weights: many tiny matmuls, summed pairwise (see networks.pairwise_dot)
-    evaluate = make_evaluate(env, actor.clone(dot_general=networks.pairwise_dot), deterministic=cfg.swarm.deterministic)
-    swarm_cfg = swarm_config(cfg)
-    interval, episodes = cfg.swarm.interval, cfg.swarm.episodes
-    swarm_on = cfg.swarm.iterations > 0
+    actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
+    verified = s.accept == "verified"
+    evaluate_fitness = make_evaluate(env, actor, s.deterministic, record=s.critic_update and not verified,
+                                     chunk_steps=chunk_steps)
+    evaluate_verify = make_evaluate(env, actor, s.deterministic, record=s.critic_update, chunk_steps=chunk_steps)
+    critic_optimizer, update_critic = make_critic_update(networks.make_critic(cfg.network), cfg.ppo)
+    swarm_cfg = swarm_config(s)
+    algo = swarm.algorithm(swarm_cfg)
+    swarm_on = s.iterations > 0
 
     def init(key) -> HybridState:
-        return HybridState(ppo_init(key), jax.random.fold_in(key, SWARM_KEY_SALT))
+        ppo_state = ppo_init(key)
+        return HybridState(ppo_state, jax.random.fold_in(key, SWARM_KEY_SALT),
+                           critic_optimizer.init(ppo_state.params["critic"]))
 
-    def phase(actor_params, key):
-        """One swarm phase from the current actor; returns (new actor params, phase metrics)."""
-        swarmed, log_std = split_log_std(actor_params)
+    def play(evaluate, positions, unravel, log_std, key, num_episodes):
+        """Every particle's episodes from the same start states: (Evaluation [P, ...], real, simulated steps)."""
+        params = jax.vmap(lambda x: join_log_std(unravel(x), log_std))(positions)
+        ev = jax.vmap(lambda p: evaluate(p, key, num_episodes))(params)
+        # the particles' loops run side by side until the last one stops: that is what is computed
+        return ev, ev.lengths.sum(), ev.simulated_steps.max() * positions.shape[0]
+
+    def search(x0, unravel, log_std, key):
+        """Eq 6-21 from x0 for `swarm.iterations` evaluations (state.py's protocol), keeping the
+        episodes that earned gbest its fitness. Returns (final state, history, gbest's episodes)."""
+        k_init, k_run = jax.random.split(key)
+        state = algo.init(k_init, x0, swarm_cfg)
+        kept = no_episodes(env, s.episodes) if s.critic_update and not verified else None
+
+        def body(carry, keys):
+            state, best_episodes = carry
+            k_eval, k_move = keys
+            ev, real, simulated = play(evaluate_fitness, state.positions, unravel, log_std, k_eval, s.episodes)
+            told = swarm.tell(state, -ev.returns.mean(axis=1))
+            # a new gbest is a particle that has just improved: its episodes are in this batch
+            improved = told.gbest_fitness < state.gbest_fitness
+            best = jnp.argmin(told.pbest_fitness)
+            best_episodes = jax.tree.map(lambda new, old: jnp.where(improved, new[best], old), ev.episodes,
+                                         best_episodes)
+            moved = algo.move(k_move, told, swarm_cfg)
+            history = {"gbest_fitness": told.gbest_fitness, "particle0_fitness": told.fitness[0],
+                       "mutated": moved.mutated, "env_steps": real, "env_steps_simulated": simulated}
+            return (moved, best_episodes), history
+
+        (final, best_episodes), history = jax.lax.scan(
+            body, (state, kept), jax.random.split(k_run, (s.iterations, 2)))  # as state.run splits
+        return final, history, best_episodes
+
+    def phase(params, critic_opt_state, key) -> Phase:
+        swarmed, log_std = split_log_std(params["actor"])
         x0, unravel = ravel_pytree(swarmed)
-
-        def fitness(key, positions):  # [P, D] -> [P]; the same episode key for every particle
-            params = jax.vmap(lambda x: join_log_std(unravel(x), log_std))(positions)
-            returns = jax.vmap(lambda p: evaluate(p, key, episodes))(params)
-            return -returns.mean(axis=1)
-
-        final, history = swarm.run_population(fitness, x0, key, swarm_cfg)
+        k_search, k_verify = jax.random.split(key)  # `always` searches with `key` itself, as before `verified` existed
+        final, history, episodes = search(x0, unravel, log_std, k_search if verified else key)
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
+        real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
+        nan = jnp.float32(jnp.nan)
+        if verified:  # gbest (row 0) and the PPO actor (row 1) on the same fresh start states
+            ev, real_v, simulated_v = play(evaluate_verify, jnp.stack([final.gbest, x0]), unravel, log_std,
+                                           k_verify, s.accept_episodes)
+            returns = ev.returns.mean(axis=1)
+            accepted = returns[0] > returns[1]
+            x_new = jnp.where(accepted, final.gbest, x0)
+            episodes = jax.tree.map(lambda e: jnp.where(accepted, e[0], e[1]), ev.episodes)
+            verified_gain = returns[0] - returns[1]
+            real, simulated = real + real_v, simulated + simulated_v
+        else:
+            accepted, x_new, verified_gain = jnp.bool_(True), final.gbest, nan
+        new_params = {**params, "actor": join_log_std(unravel(x_new), log_std)}
+        loss_before = loss_after = nan
+        if s.critic_update:
+            critic, critic_opt_state, loss_before, loss_after = update_critic(params["critic"], critic_opt_state,
+                                                                              episodes)
+            new_params["critic"] = critic
         metrics = {
             "swarm_start_return": -start_fitness,
             "swarm_best_return": -final.gbest_fitness,
             "swarm_gain": start_fitness - final.gbest_fitness,
             "swarm_mutations": history["mutated"].sum(),
+            "swarm_accepted": accepted.astype(jnp.float32),
+            "swarm_verified_gain": verified_gain,
+            "swarm_value_loss": loss_before,
+            "swarm_value_loss_after": loss_after,
+            "env_steps_swarm_phase": real,
+            "env_steps_swarm_simulated_phase": simulated,
         }
-        return join_log_std(unravel(final.gbest), log_std), metrics, final, history
+        return Phase(new_params, critic_opt_state, metrics, final, history)
 
     def cycle(state: HybridState):
-        ppo_state, ppo_metrics = jax.lax.scan(lambda s, _: ppo_iteration(s), state.ppo, None, interval)
+        ppo_state, ppo_metrics = jax.lax.scan(lambda s, _: ppo_iteration(s), state.ppo, None, s.interval)
         swarm_key, k_phase = jax.random.split(state.swarm_key)
+        critic_opt_state = state.critic_opt_state
         if swarm_on:
-            actor_params, phase_metrics, _, _ = phase(ppo_state.params["actor"], k_phase)
-            ppo_state = ppo_state.replace(params={**ppo_state.params, "actor": actor_params})
+            result = phase(ppo_state.params, critic_opt_state, k_phase)
+            ppo_state = ppo_state.replace(params=result.params)
+            critic_opt_state, phase_metrics = result.critic_opt_state, result.metrics
         else:
             phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
-        return HybridState(ppo_state, swarm_key), ppo_metrics, phase_metrics
+            phase_metrics.update({k: jnp.int32(0) for k in STEP_METRICS})
+        return HybridState(ppo_state, swarm_key, critic_opt_state), ppo_metrics, phase_metrics
 
     return init, cycle, phase

@@ -16,7 +16,7 @@ class Progress:
     The bar counts the trainer's segments (PPO iterations, or AHPSO-PPO cycles),
     refreshes at most once a second (so a log file gets a line every few
     seconds, not per iteration) and shows env steps/s (all of them, the swarm's
-    included) and the mean return, across seeds, of the training episodes that
+    real ones included) and the mean return, across seeds, of the training episodes that
     ended in the latest iteration.
 
     A watchdog thread (host side only: the compiled loop is untouched) prints
@@ -40,10 +40,9 @@ class Progress:
         self._stop = threading.Event()
         self._watchdog = None
 
-    def begin(self, num_segments: int, env_steps_per_segment: int, unit: str = "it") -> None:
-        """Start the clock; `env_steps_per_segment` counts every seed's steps (PPO's and the swarm's)."""
+    def begin(self, num_segments: int, unit: str = "it") -> None:
+        """Start the clock."""
         self.num_iterations = num_segments
-        self.steps_per_iteration = env_steps_per_segment
         self.times = np.full(num_segments, np.nan)
         self.start = time.perf_counter()
         self._last_report = (self.start, -1)
@@ -71,7 +70,8 @@ class Progress:
             elif silent < warned_at:  # a report came: start over
                 warned_at = 0.0
 
-    def __call__(self, iteration, return_mean) -> None:
+    def __call__(self, iteration, return_mean, env_steps=np.nan) -> None:
+        """A report from the compiled loop: segment index, mean return, real env steps so far (all seeds)."""
         i = int(iteration)
         now = time.perf_counter()
         self.times[i] = now - self.start
@@ -84,7 +84,7 @@ class Progress:
             self._bar.n = i + 1
             elapsed = max(now - self.start, 1e-9)
             self._bar.set_postfix_str(
-                f"steps/s={(i + 1) * self.steps_per_iteration / elapsed:,.0f} return={self._last_return:.1f}",
+                f"steps/s={float(env_steps) / elapsed:,.0f} return={self._last_return:.1f}",
                 refresh=False)
             self._bar.update(0)
 

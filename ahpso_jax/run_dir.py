@@ -96,7 +96,9 @@ def staged(run_dir: Path):
               f"this run's results are in {str(staging.final)!r}", file=sys.stderr)
 
 
-SHARED_COLUMNS = ("env_steps", "env_steps_ppo", "env_steps_swarm", "wall_time_s")
+# env_steps = env_steps_ppo + env_steps_swarm: real steps (the swarm's episodes up to their ends);
+# env_steps_swarm_simulated: the swarm's steps as computed (whole chunks of the batch)
+SHARED_COLUMNS = ("env_steps", "env_steps_ppo", "env_steps_swarm", "env_steps_swarm_simulated", "wall_time_s")
 METRIC_COLUMNS = ("return_mean", "episodes", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
 
 
@@ -108,8 +110,10 @@ def _cell(value) -> str:
 
 def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], shared: dict) -> None:
     """One row per (seed, iteration). `metrics[name]` is `[iterations, seeds]`; `shared[name]`
-    is `[iterations]`, the same for every seed. Empty cell: no value (no episode ended in that
-    iteration, or a swarm column on an iteration that had no swarm phase)."""
+    is `[iterations, seeds]` or `[iterations]` (the same for every seed), cumulative. Empty cell:
+    no value (no episode ended in that iteration, or a swarm column on an iteration that had no
+    swarm phase)."""
+    shared = {k: np.broadcast_to(np.asarray(v).reshape(len(v), -1), (len(v), len(seeds))) for k, v in shared.items()}
     known = [c for c in METRIC_COLUMNS if c in metrics]  # DDPG has no PPO losses
     extra = sorted(k for k in metrics if k not in METRIC_COLUMNS)
     columns = ["seed", "iteration", *SHARED_COLUMNS, *known, *extra]
@@ -119,7 +123,7 @@ def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], shared: dict)
         w.writerow(columns)
         for s, seed in enumerate(seeds):
             for i in range(n_iter):
-                row = {"seed": seed, "iteration": i, **{k: v[i] for k, v in shared.items()},
+                row = {"seed": seed, "iteration": i, **{k: v[i, s] for k, v in shared.items()},
                        **{k: np.asarray(v)[i, s] for k, v in metrics.items()}}
                 w.writerow([_cell(row[c]) for c in columns])
 
@@ -156,7 +160,8 @@ def forward_fill(x: np.ndarray) -> np.ndarray:
 
 def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: str) -> None:
     """Mean training return across seeds (min-max band) against PPO iteration (the paper's axis),
-    total env steps (PPO's and the swarm's) and wall-clock. `returns` is `[iterations, seeds]`."""
+    real env steps (PPO's and the swarm's; the mean over seeds where they differ) and wall-clock.
+    `returns` is `[iterations, seeds]`."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -166,7 +171,8 @@ def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: st
     with warnings.catch_warnings():  # all-NaN rows before the first finished episode
         warnings.simplefilter("ignore", RuntimeWarning)
         mean, lo, hi = np.nanmean(r, 1), np.nanmin(r, 1), np.nanmax(r, 1)
-    axes_x = [(np.arange(1, r.shape[0] + 1), "PPO iteration"), (shared["env_steps"], "env steps (PPO + swarm)"),
+    steps = np.asarray(shared["env_steps"]).reshape(r.shape[0], -1).mean(axis=1)
+    axes_x = [(np.arange(1, r.shape[0] + 1), "PPO iteration"), (steps, "real env steps (PPO + swarm)"),
               (shared["wall_time_s"], "wall-clock (s)")]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), dpi=100, sharey=True)
     for ax, (x, label) in zip(axes, axes_x):

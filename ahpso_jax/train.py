@@ -47,8 +47,7 @@ def run(cfg, run_dir: Path | None = None) -> dict:
     compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
     compile_time = time.perf_counter() - t0
 
-    progress.begin(trainer.num_segments, trainer.env_steps_per_segment * cfg.num_seeds,
-                   unit="cycle" if cfg.algo == "ahpso_ppo" else "it")
+    progress.begin(trainer.num_segments, unit="cycle" if cfg.algo == "ahpso_ppo" else "it")
     t0 = time.perf_counter()
     try:
         state, metrics, final_returns = jax.block_until_ready(compiled(keys))
@@ -60,16 +59,19 @@ def run(cfg, run_dir: Path | None = None) -> dict:
     final_returns = np.asarray(final_returns)
     seeds = list(range(cfg.seed, cfg.seed + cfg.num_seeds))
     n = trainer.num_iterations
-    steps_ppo = (np.arange(n) + 1) * trainer.steps_per_iteration
-    phase_steps = metrics.pop("env_steps_swarm_phase", np.zeros((n, 1)))[:, 0]  # the same for every seed
-    steps_swarm = np.cumsum(phase_steps).astype(np.int64)
+    steps_ppo = np.broadcast_to((np.arange(n)[:, None] + 1) * trainer.steps_per_iteration, (n, cfg.num_seeds))
+    no_swarm = np.zeros((n, cfg.num_seeds), np.int64)
+    # the swarm's steps differ by seed: episodes end when they end
+    steps_swarm = np.cumsum(metrics.pop("env_steps_swarm_phase", no_swarm), axis=0, dtype=np.int64)
+    simulated_swarm = np.cumsum(metrics.pop("env_steps_swarm_simulated_phase", no_swarm), axis=0, dtype=np.int64)
     per_segment = n // trainer.num_segments
     segment_times = progress.wall_times()
     wall = np.interp((np.arange(n) + 1) / per_segment - 1, np.arange(-1, trainer.num_segments),
                      np.concatenate([[0.0], segment_times]))  # linear within a segment
     shared = {"env_steps": steps_ppo + steps_swarm, "env_steps_ppo": steps_ppo, "env_steps_swarm": steps_swarm,
-              "wall_time_s": wall}
-    total_ppo, total_swarm = int(steps_ppo[-1]), int(steps_swarm[-1])
+              "env_steps_swarm_simulated": simulated_swarm, "wall_time_s": wall}
+    total_ppo, total_swarm = int(steps_ppo[-1].sum()), int(steps_swarm[-1].sum())
+    total_simulated = total_ppo + int(simulated_swarm[-1].sum())
     summary = {
         "env": cfg.env,
         "algo": cfg.algo,
@@ -79,13 +81,17 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         "final_return_mean": float(final_returns.mean()),
         "eval_episodes": cfg.eval_episodes,
         "iterations": n,
-        "env_steps_total": (total_ppo + total_swarm) * cfg.num_seeds,
-        "env_steps_ppo_total": total_ppo * cfg.num_seeds,
-        "env_steps_swarm_total": total_swarm * cfg.num_seeds,
-        "env_steps_per_seed": total_ppo + total_swarm,
+        # real env steps (what an environment would have served), all seeds together
+        "env_steps_total": total_ppo + total_swarm,
+        "env_steps_ppo_total": total_ppo,
+        "env_steps_swarm_total": total_swarm,
+        "env_steps_per_seed": [int(x) for x in (steps_ppo + steps_swarm)[-1]],
+        # what was computed: the swarm's episodes run in whole chunks (evaluation.py)
+        "env_steps_simulated_total": total_simulated,
         "compile_time_s": round(compile_time, 3),
         "train_time_s": round(train_time, 3),
-        "env_steps_per_s": round((total_ppo + total_swarm) * cfg.num_seeds / train_time, 1),
+        "env_steps_per_s": round((total_ppo + total_swarm) / train_time, 1),  # real ones
+        "env_steps_simulated_per_s": round(total_simulated / train_time, 1),
         "wall_time_s": None,
         "traces": len(trainer.traces),
         "jax_version": jax.__version__,
@@ -96,6 +102,11 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         summary["swarm_phases"] = int(gains.shape[0])
         summary["swarm_gain_mean"] = float(gains.mean())  # in return units, per phase, across seeds
         summary["swarm_phases_that_improved"] = float((gains > 0).mean())
+        on_phase = np.isfinite(metrics["swarm_gain"])
+        summary["swarm_accepted_fraction"] = float(metrics["swarm_accepted"][on_phase].mean())
+        verified = metrics["swarm_verified_gain"][on_phase]
+        if np.isfinite(verified).all():  # swarm.accept=verified: how much of the phases' gain survived
+            summary["swarm_verified_gain_mean"] = float(verified.mean())
     with run_dir_lib.staged(run_dir) as staging:
         stage = staging.path
         run_dir_lib.write_config(stage / "config.yaml", cfg)

@@ -37,7 +37,7 @@ class Trainer(NamedTuple):
     num_iterations: int
     steps_per_iteration: int
     num_segments: int  # outer-scan steps: iterations (ppo) or cycles (ahpso_ppo)
-    env_steps_per_segment: int  # PPO's and the swarm's, per seed
+    ppo_env_steps_per_segment: int  # per seed; the swarm's vary (metrics env_steps_swarm_phase)
     params_of: Callable  # state -> {"actor": ..., "critic": ...}
     traces: list  # one entry appended each time `train` is traced (compile-once check)
 
@@ -83,14 +83,12 @@ def _segments(env, cfg, n_iterations):
 
     interval = cfg.swarm.interval
     init, cycle, _ = hybrid.make_hybrid(env, cfg, n_iterations)
-    swarm_steps = hybrid.swarm_env_steps_per_phase(env, cfg) if cfg.swarm.iterations > 0 else 0
 
     def segment(state):
         state, metrics, phase = cycle(state)
         last = jnp.arange(interval) == interval - 1
         for name, value in phase.items():
-            metrics[name] = jnp.where(last, value, jnp.nan)
-        metrics["env_steps_swarm_phase"] = jnp.where(last, swarm_steps, 0)
+            metrics[name] = jnp.where(last, value, 0 if name in hybrid.STEP_METRICS else jnp.nan)
         return state, metrics
 
     return init, segment, n_iterations // interval, lambda state: state.ppo.params
@@ -99,24 +97,24 @@ def _segments(env, cfg, n_iterations):
 def make_train(cfg, progress: Callable | None = None) -> Trainer:
     """Build the pure training function for `cfg`.
 
-    `progress(segment, return_mean)` (the mean over seeds; NaN while no episode
-    has ended) is called from the host after
+    `progress(segment, return_mean, env_steps)` is called from the host after
     every `max(1, segments // 256)`-th segment (a PPO iteration, or an AHPSO-PPO
-    cycle) and the last, if given.
+    cycle) and the last, if given: `return_mean` is the mean over seeds (NaN
+    while no episode has ended), `env_steps` the real env steps so far (PPO's
+    and the swarm's) of all seeds together.
     """
     env = make_env(cfg)
     actor = make_policy_actor(env, cfg)
     n_iterations, steps_per_iteration = sizes(cfg)
     init, segment, n_segments, params_of = _segments(env, cfg, n_iterations)
     per_segment = n_iterations // n_segments
-    swarm_steps = hybrid.swarm_env_steps_per_phase(env, cfg) if cfg.algo == "ahpso_ppo" and cfg.swarm.iterations else 0
     evaluate = make_evaluate(env, actor, deterministic=True)
     # A host callback costs ~0.1 ms on this CPU: report at most ~256 times a run.
     # (`i` is the scan index, not batched over seeds, so this cond runs one branch.)
     progress_every = max(1, n_segments // PROGRESS_REPORTS)
 
     def finish(state, key):
-        return evaluate(params_of(state)["actor"], key, cfg.eval_episodes)
+        return evaluate(params_of(state)["actor"], key, cfg.eval_episodes).returns
 
     def flatten(metrics):  # [segments, per_segment, ...] -> [iterations, ...]
         return jax.tree.map(lambda x: x.reshape((n_iterations,) + x.shape[2:]), metrics)
@@ -127,26 +125,32 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         traces.append(keys.shape)  # runs at trace time only
         # One seed: no batch axis at all. The same numbers (tests/test_training.py),
         # but XLA's CPU code for size-1 batched matmuls is ~20% slower than plain ones.
-        batched = keys.shape[0] > 1
+        num_seeds = keys.shape[0]
+        batched = num_seeds > 1
         over_seeds = jax.vmap if batched else (lambda f: f)
         keys = keys if batched else keys[0]
         split = over_seeds(jax.random.split)(keys)  # [..., 2, key]
         k_init, k_eval = split[..., 0, :], split[..., 1, :]
         state = over_seeds(init)(k_init)
 
-        def body(state, i):
+        def body(carry, i):
+            state, swarm_steps = carry
             state, metrics = over_seeds(segment)(state)
             if batched:  # [seeds, per_segment] -> [per_segment, seeds]
                 metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)
+            if "env_steps_swarm_phase" in metrics:  # float: a display count, summed over seeds
+                swarm_steps = swarm_steps + metrics["env_steps_swarm_phase"].sum().astype(jnp.float32)
             if progress is not None:
                 report = ((i + 1) % progress_every == 0) | (i == n_segments - 1)
-                # The mean over seeds, reduced on the devices: a sharded [seeds] operand would be
+                # Means and sums over seeds, reduced on the devices: a sharded [seeds] operand would be
                 # gathered to one device for the callback (XLA warns, and it costs a copy).
                 mean = jnp.nanmean(metrics["return_mean"][-1])
-                jax.lax.cond(report, lambda: jax.debug.callback(progress, i, mean, ordered=False), lambda: None)
-            return state, metrics
+                steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_seeds) + swarm_steps
+                jax.lax.cond(report, lambda: jax.debug.callback(progress, i, mean, steps, ordered=False),
+                             lambda: None)
+            return (state, swarm_steps), metrics
 
-        state, metrics = jax.lax.scan(body, state, jnp.arange(n_segments))
+        (state, _), metrics = jax.lax.scan(body, (state, jnp.float32(0)), jnp.arange(n_segments))
         metrics = flatten(metrics)
         final = over_seeds(finish)(state, k_eval)
         if not batched:  # restore the seed axis: state [1, ...], metrics [I, 1], final [1, E]
@@ -160,7 +164,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         return state, flatten(metrics), finish(state, k_eval)
 
     return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, n_segments,
-                   per_segment * steps_per_iteration + swarm_steps, params_of, traces)
+                   per_segment * steps_per_iteration, params_of, traces)
 
 
 def seed_keys(cfg) -> jax.Array:

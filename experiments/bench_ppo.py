@@ -84,7 +84,7 @@ def time_training(overrides: list[str]) -> dict:
     cfg = config.load(["algo=ppo"] + overrides + ["progress=false"])
     times = {}
 
-    def progress(i, _):
+    def progress(i, *_):
         times[int(i)] = time.perf_counter()
 
     trainer = training.make_train(cfg, progress=progress)

@@ -50,10 +50,13 @@ def main():
         x0 = ravel_pytree(actor)[0]
         for sigma in (cfg.swarm.sigma, 0.0):
             hcfg = config.load(["env=cartpole", "algo=ahpso_ppo", f"swarm.sigma={sigma}"])
-            _, _, phase = hybrid.make_hybrid(env, hcfg, 10)
+            init, _, phase = hybrid.make_hybrid(env, hcfg, 10)
+            start = init(jax.random.PRNGKey(0))
+            params = {**start.ppo.params, "actor": actor}
             keys = jax.random.split(jax.random.PRNGKey(1), args.phases)
-            new, metrics, swarm_state, history = jax.jit(jax.vmap(phase, in_axes=(None, 0)))(actor, keys)
-            flat = jax.vmap(lambda p: ravel_pytree(p)[0])(new)
+            result = jax.jit(jax.vmap(lambda k: phase(params, start.critic_opt_state, k)))(keys)
+            metrics, swarm_state, history = result.metrics, result.swarm, result.history
+            flat = jax.vmap(lambda p: ravel_pytree(p)[0])(result.params["actor"])
             d2 = np.linalg.norm(np.asarray(flat - x0), axis=1)
             dinf = np.abs(np.asarray(flat - x0)).max(axis=1)
             at_clamp = float(np.mean(np.isclose(np.abs(np.asarray(swarm_state.velocities)), hcfg.swarm.v_max)))

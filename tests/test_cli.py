@@ -62,6 +62,7 @@ def test_continuous_policy_is_in_env_units(cli, tmp_path):
     (["algo=sac"], "algo='sac' is not an algorithm; valid: ahpso_ppo, ppo, ddpg"),
     (["swarm.num_particles=2"], "swarm.num_particles=2 must be >= 3"),
     (["swarm.iterations=-1"], "swarm.iterations=-1 must be >= 0"),
+    (["swarm.method=de"], "swarm.method='de' is not a swarm; valid: ahpso, pso"),
     (["seed=abc"], "seed: Value 'abc' of type 'str' could not be converted to Integer"),
     (["total_timesteps=0"], "total_timesteps=0 must be >="),
     (["total_timesteps=-100"], "total_timesteps=-100 must be >="),
@@ -91,6 +92,19 @@ def test_bad_input_exits_2_with_one_line(cli, tmp_path, args, message):
     assert not (tmp_path / "bad").exists() and not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("args, message", [  # in-process: the CLI's handling of ConfigError is tested above
+    (["swarm.accept=sometimes"], "swarm.accept='sometimes' is not a rule; valid: always, verified"),
+    (["swarm.accept_episodes=0"], "swarm.accept_episodes=0 must be >= 1"),
+    (["swarm.critic_update=maybe"], "swarm.critic_update: Value 'maybe' is not a valid bool"),
+])
+def test_swarm_choices_are_checked(args, message):
+    from ahpso_jax import config
+
+    with pytest.raises(config.ConfigError) as err:
+        config.load(args)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
 def test_existing_run_dir_is_refused(cli, tmp_path):
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken" / "keep.txt").write_text("mine")
@@ -102,6 +116,8 @@ def test_existing_run_dir_is_refused(cli, tmp_path):
 def test_help_lists_keys(cli):
     result = cli("--help")
     assert result.returncode == 0 and "ppo.clip_eps=0.2" in result.stdout
+    for key in ("swarm.method=ahpso", "swarm.critic_update=True", "swarm.accept=always", "swarm.accept_episodes=10"):
+        assert key in result.stdout
 
 
 def test_purejaxrl_preset_is_its_network_loss_and_budget():

@@ -7,7 +7,7 @@ import pytest
 def test_ppo_solves_cartpole(trained):
     # defaults: 150k env steps (the issue allows 500k)
     summary = trained("algo=ppo", "env=cartpole", "seed=0")
-    assert summary["env_steps_per_seed"] <= 500_000
+    assert summary["env_steps_per_seed"][0] <= 500_000
     assert summary["final_return"][0] >= 475, summary["final_return"]
 
 

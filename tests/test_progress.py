@@ -9,7 +9,7 @@ from ahpso_jax.progress import Progress
 def test_watchdog_warns_when_reports_stop():
     out = io.StringIO()
     progress = Progress(enabled=False, stall_after_s=0.2, stream=out)
-    progress.begin(10, 100)
+    progress.begin(10)
     progress(0, 1.0)
     time.sleep(0.7)
     progress.end()
@@ -22,7 +22,7 @@ def test_watchdog_warns_when_reports_stop():
 def test_watchdog_quiet_while_reports_come():
     out = io.StringIO()
     progress = Progress(enabled=False, stall_after_s=0.3, stream=out)
-    progress.begin(20, 100)
+    progress.begin(20)
     for i in range(20):
         progress(i, 1.0)
         time.sleep(0.02)

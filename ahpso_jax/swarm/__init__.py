@@ -23,7 +23,8 @@ from ahpso_jax.swarm.state import SwarmState, run, tell
 _ALGORITHMS = {AHPSOConfig: ahpso, PSOConfig: pso}
 
 
-def _algorithm(cfg):
+def algorithm(cfg):
+    """The module (`ahpso` or `pso`) whose `init`/`move` run the swarm `cfg` configures."""
     try:
         return _ALGORITHMS[type(cfg)]
     except KeyError:
@@ -35,7 +36,7 @@ def run_population(evaluate: Callable, x0: jax.Array, key, cfg):
 
     Returns (final SwarmState, history dict of [iterations] arrays).
     """
-    algo = _algorithm(cfg)
+    algo = algorithm(cfg)
     k_init, k_run = jax.random.split(key)
     state = algo.init(k_init, x0, cfg)
     return run(evaluate, lambda k, s: algo.move(k, s, cfg), state, k_run, cfg.iterations)
@@ -54,4 +55,4 @@ def minimize(fitness_fn: Callable, x0, key, cfg=AHPSOConfig()):
     return unravel(final.gbest), final.gbest_fitness, history
 
 
-__all__ = ["AHPSOConfig", "PSOConfig", "SwarmState", "ahpso", "pso", "minimize", "run_population", "tell", "run"]
+__all__ = ["AHPSOConfig", "PSOConfig", "SwarmState", "ahpso", "pso", "minimize", "run_population", "tell", "run", "algorithm"]
