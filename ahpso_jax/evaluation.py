@@ -3,7 +3,8 @@
 An evaluation plays `num_episodes` episodes side by side for at most
 `env.max_episode_steps` steps each. Steps after an episode's first end are
 masked out (the episode restarts from its own start state, so no reset is
-drawn inside the loop). The steps run in chunks of `chunk_steps` inside a
+drawn inside the loop). The steps run in chunks of `chunk_steps` (per env,
+`CHUNK_STEPS_BY_ENV`) inside a
 `lax.while_loop` that stops after the first chunk in which no episode is left
 running: a batch of short episodes (a fresh policy) costs a few chunks, not
 `max_episode_steps` steps. With `chunk_steps >= max_episode_steps` it is one
@@ -30,24 +31,39 @@ from flax import struct
 from ahpso_jax import networks
 from ahpso_jax.envs import Env
 
-CHUNK_STEPS = 10  # experiments/bench_hybrid.py: the fastest of 5-100 on fresh and solved actors (CPU)
+# Steps per chunk. Each chunk costs a fixed ~30 us on one CPU device, ~100 us with seeds sharded
+# over two (the while loop's predicate is reduced over the whole batch); the cheaper an env's
+# step, the longer a chunk must be to pay for it. experiments/bench_hybrid.py swept 5-100.
+CHUNK_STEPS = 10  # MJX envs: a vector step of 20 particles costs ~45 us on the pendulum
+CHUNK_STEPS_BY_ENV = {"cartpole": 100}  # gymnax: ~2.4 us a vector step; shorter chunks lost to fixed-length
+
+
+def chunk_steps_for(env: Env) -> int:
+    return CHUNK_STEPS_BY_ENV.get(env.name, CHUNK_STEPS)
 
 
 @struct.dataclass
 class Episodes:
-    """Per-step data of a batch of episodes, time-major `[steps, episodes, ...]`.
-
-    `valid` marks the steps up to and including each episode's first end; the
-    other rows are padding and carry no meaning. `final_obs`, `terminated` and
-    `done` are the env's (`envs.core.StepOutput`), for bootstrapping on truncation.
+    """A batch of episodes: per step `obs` [steps, episodes, obs_size] and `reward` [steps, episodes];
+    per episode its `length` (steps up to and including its end), whether that end was a
+    termination (`terminated`, else the time limit truncated it) and the observation the last
+    step reached (`final_obs`, before any reset: the truncation bootstrap's state). Rows at or
+    past an episode's length are padding and carry no meaning.
     """
 
     obs: jax.Array
     reward: jax.Array
+    length: jax.Array
     terminated: jax.Array
-    done: jax.Array
     final_obs: jax.Array
-    valid: jax.Array
+
+    @property
+    def valid(self) -> jax.Array:  # [steps, episodes]: the steps that belong to the episode
+        return jnp.arange(self.obs.shape[0])[:, None] < self.length[None]
+
+    @property
+    def done(self) -> jax.Array:  # [steps, episodes]: the episode's last step
+        return jnp.arange(self.obs.shape[0])[:, None] == self.length[None] - 1
 
 
 @struct.dataclass
@@ -61,15 +77,16 @@ class Evaluation:
 def no_episodes(env: Env, num_episodes: int, steps: int | None = None) -> Episodes:
     """All-padding `Episodes` [steps (default max_episode_steps), num_episodes]: nothing valid."""
     steps = env.max_episode_steps if steps is None else steps
-    zeros = lambda *shape, dtype=jnp.float32: jnp.zeros((steps, num_episodes) + shape, dtype)
-    return Episodes(zeros(env.obs_size), zeros(), zeros(dtype=bool), zeros(dtype=bool), zeros(env.obs_size),
-                    zeros(dtype=bool))
+    return Episodes(jnp.zeros((steps, num_episodes, env.obs_size)), jnp.zeros((steps, num_episodes)),
+                    jnp.zeros((num_episodes,), jnp.int32), jnp.zeros((num_episodes,), bool),
+                    jnp.zeros((num_episodes, env.obs_size)))
 
 
 def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = False,
-                  chunk_steps: int = CHUNK_STEPS):
-    """Returns `evaluate(actor_params, key, num_episodes) -> Evaluation`."""
+                  chunk_steps: int | None = None):
+    """Returns `evaluate(actor_params, key, num_episodes) -> Evaluation`; `chunk_steps` None: the env's."""
     max_steps = env.max_episode_steps
+    chunk_steps = chunk_steps_for(env) if chunk_steps is None else chunk_steps
     chunk = min(chunk_steps, max_steps)
     num_chunks = math.ceil(max_steps / chunk)
     noise_size = env.num_actions if env.discrete else env.action_size
@@ -84,15 +101,19 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
             noise = jnp.pad(noise, [(0, num_chunks * chunk - max_steps)] + [(0, 0)] * (noise.ndim - 1))
 
         def step(carry, noise):
-            state, alive, total, length = carry
+            state, alive, total, length, end = carry
             out = actor.apply(actor_params, state.obs)
             action = networks.mode(out, env.discrete) if noise is None else networks.sample_with_noise(
                 noise, out, env.discrete)
             next_state, so = jax.vmap(env.step_with_reset)(state, action, start)
             total = total + jnp.where(alive, so.reward, 0.0)
             length = length + alive
-            row = Episodes(state.obs, so.reward, so.terminated, so.done, so.final_obs, alive) if record else None
-            return (next_state, alive & ~so.done, total, length), row
+            row = None
+            if record:  # per step only obs and reward; the end's facts once per episode
+                row = (state.obs, so.reward)
+                ends = alive & so.done
+                end = (jnp.where(ends, so.terminated, end[0]), jnp.where(ends[:, None], so.final_obs, end[1]))
+            return (next_state, alive & ~so.done, total, length, end), row
 
         def run_chunk(carry):
             episode, c, rows = carry
@@ -104,15 +125,16 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
             return episode, c + 1, rows
 
         def running(carry):
-            (_, alive, _, _), c, _ = carry
+            (_, alive, _, _, _), c, _ = carry
             return jnp.any(alive) & (c < num_chunks)
 
+        empty = no_episodes(env, num_episodes, num_chunks * chunk)
+        end = (empty.terminated, empty.final_obs) if record else None
         episode = (start, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)),
-                   jnp.zeros((num_episodes,), jnp.int32))
-        rows = no_episodes(env, num_episodes, num_chunks * chunk) if record else None
-        (_, _, total, length), c, rows = jax.lax.while_loop(running, run_chunk, (episode, jnp.int32(0), rows))
-        if record:
-            rows = jax.tree.map(lambda x: x[:max_steps], rows)
-        return Evaluation(total, length, c * chunk * num_episodes, rows)
+                   jnp.zeros((num_episodes,), jnp.int32), end)
+        rows = (empty.obs, empty.reward) if record else None
+        (_, _, total, length, end), c, rows = jax.lax.while_loop(running, run_chunk, (episode, jnp.int32(0), rows))
+        episodes = Episodes(rows[0][:max_steps], rows[1][:max_steps], length, *end) if record else None
+        return Evaluation(total, length, c * chunk * num_episodes, episodes)
 
     return evaluate

@@ -60,7 +60,7 @@ from jax.flatten_util import ravel_pytree
 
 from ahpso_jax import networks, ppo, swarm
 from ahpso_jax.envs import Env
-from ahpso_jax.evaluation import CHUNK_STEPS, Episodes, make_evaluate, no_episodes
+from ahpso_jax.evaluation import Episodes, make_evaluate, no_episodes
 
 # per phase, NaN on iterations without one
 PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
@@ -118,10 +118,14 @@ def make_critic_update(critic, ppo_cfg):
     optimizer = optax.chain(optax.clip_by_global_norm(ppo_cfg.max_grad_norm), optax.adam(ppo_cfg.lr, eps=1e-5))
 
     def update(params, opt_state, ep: Episodes):
-        values = critic.apply(params, ep.obs)
-        next_values = critic.apply(params, ep.final_obs)
-        _, targets = ppo.gae(ep.reward, values, next_values, ep.terminated.astype(jnp.float32),
-                             ep.done.astype(jnp.float32), ppo_cfg.gamma, 1.0)
+        values = critic.apply(params, ep.obs)  # [steps, episodes]
+        # next state's value: the following row's, and at the last step V(final_obs), which only
+        # counts where the time limit cut the episode (gae multiplies it by 1 - terminated)
+        next_values = jnp.where(ep.done, critic.apply(params, ep.final_obs)[None],
+                                jnp.concatenate([values[1:], values[-1:]]))
+        terminated = (ep.done & ep.terminated[None]).astype(jnp.float32)
+        _, targets = ppo.gae(ep.reward, values, next_values, terminated, ep.done.astype(jnp.float32),
+                             ppo_cfg.gamma, 1.0)
         weight = ep.valid.astype(jnp.float32)
         weight = weight / jnp.maximum(weight.sum(), 1.0)
         value_loss = lambda p: (weight * (critic.apply(p, ep.obs) - targets) ** 2).sum()
@@ -138,12 +142,12 @@ def make_critic_update(critic, ppo_cfg):
     return optimizer, update
 
 
-def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int = CHUNK_STEPS):
+def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = None):
     """Returns (init, cycle, phase).
 
     `cycle(state) -> (state, per-iteration PPO metrics [interval], phase metrics)`;
     `phase(params, critic_opt_state, key) -> Phase`, `params` = {"actor", "critic"}.
-    `chunk_steps`: see `evaluation.py` (a benchmark knob; results do not depend on it).
+    `chunk_steps`: see `evaluation.py` (None: the env's; a benchmark knob: results do not depend on it).
     """
     s = cfg.swarm
     ppo_init, ppo_iteration = ppo.make_ppo(env, cfg, num_iterations)

@@ -172,10 +172,8 @@ def test_critic_targets_bootstrap_on_truncation_only():
     params["params"][out_layer]["bias"] = jnp.array([2.0])  # V = 2 everywhere
     optimizer, update = hybrid.make_critic_update(critic, cfg.ppo)
     # two episodes of 3 steps, rewards 1: the first truncated, the second terminated; one padding row
-    valid = jnp.array([[1, 1], [1, 1], [1, 1], [0, 0]], bool)
-    done = jnp.array([[0, 0], [0, 0], [1, 1], [0, 0]], bool)
-    ep = Episodes(obs=jnp.ones((4, 2, 4)), reward=jnp.ones((4, 2)) * valid, terminated=done & jnp.array([False, True]),
-                  done=done, final_obs=jnp.ones((4, 2, 4)), valid=valid)
+    ep = Episodes(obs=jnp.ones((4, 2, 4)), reward=jnp.ones((4, 2)).at[3].set(0.0), length=jnp.array([3, 3]),
+                  terminated=jnp.array([False, True]), final_obs=jnp.ones((2, 4)))
     _, _, loss_before, _ = update(params, optimizer.init(params), ep)
     g = cfg.ppo.gamma
     truncated = [1 + g + g * g + g ** 3 * 2, 1 + g + g * g * 2, 1 + g * 2]
