@@ -31,11 +31,15 @@ from flax import struct
 from ahpso_jax import networks
 from ahpso_jax.envs import Env
 
-# Steps per chunk. Each chunk costs a fixed ~30 us on one CPU device, ~100 us with seeds sharded
-# over two (the while loop's predicate is reduced over the whole batch); the cheaper an env's
-# step, the longer a chunk must be to pay for it. experiments/bench_hybrid.py swept 5-100.
-CHUNK_STEPS = 10  # MJX envs: a vector step of 20 particles costs ~45 us on the pendulum
-CHUNK_STEPS_BY_ENV = {"cartpole": 100}  # gymnax: ~2.4 us a vector step; shorter chunks lost to fixed-length
+# Steps per chunk (experiments/bench_hybrid.py swept 5-500). Each chunk costs a fixed ~30 us on
+# one CPU device, more with seeds sharded over two (the loop's predicate is reduced over the whole
+# batch, seeds included). On the MJX envs a vector step of 20 particles costs ~45 us, so short
+# chunks pay: a fresh pendulum actor's phase took 0.10 s against 0.49 s fixed-length. On gymnax
+# cartpole a vector step costs ~2-3 us and some particle nearly always balances for the whole
+# episode, even around a fresh actor, so the batch runs to the end anyway: there the early stop
+# bought nothing at 1 seed and cost up to 1.4x at 8, and one chunk (a fixed-length scan) is used.
+CHUNK_STEPS = 10
+CHUNK_STEPS_BY_ENV = {"cartpole": 500}
 
 
 def chunk_steps_for(env: Env) -> int:

@@ -12,7 +12,8 @@ iterations, 1 episode per fitness evaluation, episodes of up to 500 steps):
   - `fixed`: episodes simulated for all 500 steps (`chunk_steps=500`: one
     masked scan, the evaluation before early stopping),
   - `early stop`: the shipped evaluation (chunks of the env's
-    `evaluation.chunk_steps_for`: 100 steps on gymnax cartpole, 10 on MJX),
+    `evaluation.chunk_steps_for`: 10 steps on MJX; on gymnax cartpole one
+    chunk of 500, where shorter ones did not pay: see the chunk sweep),
   - `+ critic update`, `+ verified` (10 fresh episodes each for gbest and
     the PPO actor) and `both`: what issue 11's additions cost;
 - the phase's real env steps (each episode up to its end) and simulated ones;
