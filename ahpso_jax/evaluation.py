@@ -36,8 +36,8 @@ from ahpso_jax.envs import Env
 # batch, seeds included). On the MJX envs a vector step of 20 particles costs ~45 us, so short
 # chunks pay: a fresh pendulum actor's phase took 0.10 s against 0.49 s fixed-length. On gymnax
 # cartpole a vector step costs ~2-3 us and some particle nearly always balances for the whole
-# episode, even around a fresh actor, so the batch runs to the end anyway: there the early stop
-# bought nothing at 1 seed and cost up to 1.4x at 8, and one chunk (a fixed-length scan) is used.
+# episode, even around a fresh actor, so the batch runs to the end anyway: no chunk size was
+# faster than one chunk (a fixed-length scan) in all three sweeps, and one chunk is used.
 CHUNK_STEPS = 10
 CHUNK_STEPS_BY_ENV = {"cartpole": 500}
 
