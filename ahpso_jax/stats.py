@@ -31,18 +31,49 @@ def iqm(scores) -> np.ndarray:
     return trim_mean(np.asarray(scores, float), proportiontocut=0.25, axis=0)
 
 
-def iqm_ci(scores, reps: int = REPS, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(IQM, CI low, CI high) over the seed axis 0 of `scores` ([seeds] or [seeds, points])."""
+def mean(scores) -> np.ndarray:
+    return np.mean(np.asarray(scores, float), axis=0)
+
+
+def interval(scores, aggregate=iqm, reps: int = REPS, seed: int = 0):
+    """(aggregate, CI low, CI high) over the seed axis 0 of `scores` ([seeds] or [seeds, points])."""
     from rliable import library as rly
 
     x = np.asarray(scores, float)
     runs = x.reshape(x.shape[0], 1, -1)  # rliable's (runs, tasks, points): one task
-    saved = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        point, interval = rly.get_interval_estimates({"x": runs}, lambda s: iqm(s.reshape(s.shape[0], -1)),
-                                                     reps=reps)
-    finally:
-        np.random.set_state(saved)
+    with _seeded(seed):
+        point, ci = rly.get_interval_estimates({"x": runs}, lambda s: aggregate(s.reshape(s.shape[0], -1)), reps=reps)
     shape = x.shape[1:]
-    return point["x"].reshape(shape), interval["x"][0].reshape(shape), interval["x"][1].reshape(shape)
+    return point["x"].reshape(shape), ci["x"][0].reshape(shape), ci["x"][1].reshape(shape)
+
+
+def iqm_ci(scores, reps: int = REPS, seed: int = 0):
+    """(IQM, CI low, CI high) over the seed axis 0 of `scores` ([seeds] or [seeds, points])."""
+    return interval(scores, iqm, reps, seed)
+
+
+def probability_of_improvement(x, y, reps: int = REPS, seed: int = 0):
+    """P(a seed of X scores higher than a seed of Y) (Mann-Whitney; ties count half), with its CI:
+    (point, low, high) for per-seed scores `x` [n] and `y` [m]."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    x, y = (np.asarray(a, float).reshape(-1, 1) for a in (x, y))
+    with _seeded(seed):
+        point, ci = rly.get_interval_estimates(
+            {"x>y": [x, y]}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), reps=reps)
+    return float(point["x>y"][0]), float(ci["x>y"][0, 0]), float(ci["x>y"][1, 0])
+
+
+class _seeded:
+    """NumPy's global RNG seeded for a block and restored after it (rliable draws from it)."""
+
+    def __init__(self, seed: int):
+        self.seed = seed
+
+    def __enter__(self):
+        self.saved = np.random.get_state()
+        np.random.seed(self.seed)
+
+    def __exit__(self, *exc):
+        np.random.set_state(self.saved)

@@ -30,3 +30,19 @@ def test_ci_brackets_the_iqm_and_is_reproducible():
     assert (lo2 < p2).all() and (p2 < hi2).all()
     # all seeds equal: a zero-width interval
     assert stats.iqm_ci(np.full(8, 500.0), reps=200) == (500.0, 500.0, 500.0)
+
+
+def test_probability_of_improvement():
+    low, high = np.arange(8.0), np.arange(8.0) + 100
+    assert stats.probability_of_improvement(high, low, reps=200) == (1.0, 1.0, 1.0)
+    assert stats.probability_of_improvement(low, high, reps=200) == (0.0, 0.0, 0.0)
+    same = stats.probability_of_improvement(low, low, reps=500)
+    assert same[0] == 0.5 and same[1] <= 0.5 <= same[2]
+
+
+def test_mean_ci_covers_the_true_mean_about_95_percent_of_the_time():
+    """Coverage on a known distribution: 16 seeds from N(0, 1), 200 experiments."""
+    rng = np.random.default_rng(1)
+    hits = [lo <= 0.0 <= hi for lo, hi in
+            (stats.interval(rng.normal(size=16), stats.mean, reps=500, seed=i)[1:] for i in range(200))]
+    assert 0.85 <= np.mean(hits) <= 0.99, np.mean(hits)
