@@ -37,7 +37,6 @@ class Trainer(NamedTuple):
     num_iterations: int
     steps_per_iteration: int
     num_segments: int  # outer-scan steps: iterations (ppo) or cycles (ahpso_ppo)
-    ppo_env_steps_per_segment: int  # per seed; the swarm's vary (metrics env_steps_swarm_phase)
     params_of: Callable  # state -> {"actor": ..., "critic": ...}
     traces: list  # one entry appended each time `train` is traced (compile-once check)
 
@@ -163,8 +162,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         state, metrics = jax.lax.scan(lambda s, _: segment(s), init(k_init), None, n_segments)
         return state, flatten(metrics), finish(state, k_eval)
 
-    return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, n_segments,
-                   per_segment * steps_per_iteration, params_of, traces)
+    return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, n_segments, params_of, traces)
 
 
 def seed_keys(cfg) -> jax.Array:
