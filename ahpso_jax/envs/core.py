@@ -101,3 +101,41 @@ class Env:
         next_state = jax.tree.map(lambda r, c: jnp.where(done, r, c), reset, stepped)
         out = StepOutput(reward, terminated, truncated, obs, episode_return, episode_length)
         return next_state, out
+
+
+def with_noise(env: Env, obs_noise: float = 0.0, action_noise: float = 0.0) -> Env:
+    """`env` with sensor and actuator noise (robustness evaluation; training never uses it).
+
+    - `obs_noise`: Gaussian noise of this standard deviation, in the observation's own units,
+      added to every observation the agent sees (the physics and its termination test keep
+      the true state);
+    - `action_noise`: continuous actions get Gaussian noise of standard deviation
+      `action_noise x` half the action range, then are clipped to the bounds; a discrete action
+      is replaced, with probability `action_noise`, by a uniformly random one.
+
+    The noise key lives in the core state, drawn from the reset key with `fold_in`, so the
+    episode's start state is the same as the noiseless env's for the same key.
+    """
+    if obs_noise == 0 and action_noise == 0:
+        return env
+    half_range = (env.action_high - env.action_low) / 2
+
+    def core_reset(key):
+        core, obs = env.core_reset(key)
+        noise_key = jax.random.fold_in(key, 0x6E6F6973)
+        noise_key, k_obs = jax.random.split(noise_key)
+        return (core, noise_key), obs + obs_noise * jax.random.normal(k_obs, obs.shape)
+
+    def core_step(state, action):
+        core, noise_key = state
+        noise_key, k_act, k_pick, k_obs = jax.random.split(noise_key, 4)
+        if env.discrete:
+            random_action = jax.random.randint(k_pick, jnp.shape(action), 0, env.num_actions, jnp.asarray(action).dtype)
+            action = jnp.where(jax.random.uniform(k_act) < action_noise, random_action, action)
+        else:
+            noisy = action + action_noise * half_range * jax.random.normal(k_act, jnp.shape(action))
+            action = jnp.clip(noisy, env.action_low, env.action_high)
+        core, obs, reward, terminated = env.core_step(core, action)
+        return (core, noise_key), obs + obs_noise * jax.random.normal(k_obs, obs.shape), reward, terminated
+
+    return dataclasses.replace(env, core_reset=core_reset, core_step=core_step)

@@ -12,10 +12,15 @@ from ahpso_jax.envs.core import Env
 MAX_EPISODE_STEPS = 500
 
 
-def make_cartpole(max_episode_steps: int = MAX_EPISODE_STEPS) -> Env:
+def make_cartpole(max_episode_steps: int = MAX_EPISODE_STEPS, pole_mass_scale: float = 1.0,
+                  pole_length_scale: float = 1.0) -> Env:
     import gymnax
 
     gym_env, params = gymnax.make("CartPole-v1")
+    if (pole_mass_scale, pole_length_scale) != (1.0, 1.0):  # gymnax's `length` is the half-length
+        masspole, length = params.masspole * pole_mass_scale, params.length * pole_length_scale
+        params = params.replace(masspole=masspole, length=length, total_mass=params.masscart + masspole,
+                                polemass_length=masspole * length)
     unused_key = jax.random.PRNGKey(0)  # CartPole's step is deterministic
 
     def core_reset(key):

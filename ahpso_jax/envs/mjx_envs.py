@@ -39,13 +39,23 @@ def _import_mjx():
     return mjx
 
 
-def _load_model(filename: str):
+def _load_model(filename: str, pole_mass_scale: float = 1.0, pole_length_scale: float = 1.0):
+    """The MJX model; the scales perturb the body named "pole" as a uniform rod hinged at
+    its end: mass x m, centre of mass x l, inertia x m l^2, then MuJoCo recomputes the
+    quantities derived from them (`mj_setConst`)."""
     import mujoco
 
     mjx = _import_mjx()
 
     xml = resources.files("ahpso_jax.envs").joinpath("assets", filename).read_text()
-    return mjx.put_model(mujoco.MjModel.from_xml_string(xml))
+    model = mujoco.MjModel.from_xml_string(xml)
+    if (pole_mass_scale, pole_length_scale) != (1.0, 1.0):
+        pole = model.body("pole").id
+        model.body_mass[pole] *= pole_mass_scale
+        model.body_ipos[pole] *= pole_length_scale
+        model.body_inertia[pole] *= pole_mass_scale * pole_length_scale**2
+        mujoco.mj_setConst(model, mujoco.MjData(model))
+    return mjx.put_model(model)
 
 
 @struct.dataclass
@@ -80,14 +90,15 @@ def _reset_state(model, key, qpos_noise: float, qvel_noise: float) -> PhysicsSta
     return PhysicsState(qpos, qvel, jnp.zeros((model.nv,)))
 
 
-def make_cartpole_mjx(max_episode_steps: int = 500) -> Env:
+def make_cartpole_mjx(max_episode_steps: int = 500, pole_mass_scale: float = 1.0,
+                      pole_length_scale: float = 1.0) -> Env:
     """CartPole-v1 in MuJoCo: action 0 pushes with -10 N, 1 with +10 N.
 
     Observation (x, x_dot, theta, theta_dot) as in Gym; terminates when
     |x| > 2.4 m or |theta| > 12 degrees; reward 1 a step; reset uniform in
     [-0.05, 0.05] for all four state variables, as CartPole-v1.
     """
-    model = _load_model("cartpole.xml")
+    model = _load_model("cartpole.xml", pole_mass_scale, pole_length_scale)
     theta_threshold = 12 * 2 * jnp.pi / 360
 
     def observe(phys):
@@ -117,7 +128,8 @@ def make_cartpole_mjx(max_episode_steps: int = 500) -> Env:
     )
 
 
-def make_inverted_pendulum(max_episode_steps: int = 500) -> Env:
+def make_inverted_pendulum(max_episode_steps: int = 500, pole_mass_scale: float = 1.0,
+                           pole_length_scale: float = 1.0) -> Env:
     """InvertedPendulum: force in [-3, 3] (gear 100), 2 x 0.02 s per env step.
 
     Observation (cart x, pole angle, cart velocity, pole angular velocity) as in
@@ -126,7 +138,7 @@ def make_inverted_pendulum(max_episode_steps: int = 500) -> Env:
     terminate, 0 on the terminating step (Brax pays 1 there too). A policy
     that balances for the whole episode scores `max_episode_steps` under both.
     """
-    model = _load_model("inverted_pendulum.xml")
+    model = _load_model("inverted_pendulum.xml", pole_mass_scale, pole_length_scale)
 
     def observe(phys):
         return jnp.concatenate([phys.qpos, phys.qvel])
