@@ -1,4 +1,5 @@
-"""`load_policy(run_dir)`: a trained actor as a plain numpy callable."""
+"""A trained run's actors: `load_policy(run_dir)` as a plain numpy callable, and
+`evaluate_run(run_dir, **env_options)` for every seed's returns, on the task or a perturbed one."""
 
 from __future__ import annotations
 
@@ -9,9 +10,33 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from ahpso_jax import config as config_lib
-from ahpso_jax import networks
+from ahpso_jax import envs, networks
+from ahpso_jax.evaluation import make_evaluate
 from ahpso_jax import run_dir as run_dir_lib
-from ahpso_jax.training import make_env, make_policy_actor
+from ahpso_jax.training import compiler_options, make_env, make_policy_actor, shard_seeds
+
+
+def _load(run_dir: Path):
+    cfg = config_lib.from_container(OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml")))
+    return cfg, run_dir_lib.load_params(run_dir / run_dir_lib.PARAMS_FILE)["actor"]
+
+
+def evaluate_run(run_dir, episodes: int = 32, seed: int = 0, **env_options) -> np.ndarray:
+    """Deterministic returns [seeds, episodes] of each seed's saved actor.
+
+    The env is the run's, built with `envs.make(cfg.env, max_episode_steps=..., **env_options)`
+    (e.g. `pole_mass_scale=2.0` or `obs_noise=0.05`). Every seed plays the same `episodes`
+    start states (and noise), drawn from `seed`, so seeds and runs are compared on the same
+    episodes. One compiled program for all seeds, sharded over the host devices as training is.
+    """
+    run_dir = Path(run_dir)
+    cfg, params = _load(run_dir)
+    env = envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps, **env_options)
+    evaluate = make_evaluate(env, make_policy_actor(env, cfg), deterministic=True)
+    key = jax.random.PRNGKey(seed)
+    params = shard_seeds(params)
+    program = jax.jit(jax.vmap(lambda p: evaluate(p, key, episodes).returns))
+    return np.asarray(program.lower(params).compile(compiler_options())(params))
 
 
 def load_policy(run_dir, seed_index: int = 0):
@@ -23,11 +48,9 @@ def load_policy(run_dir, seed_index: int = 0):
     `inverted_pendulum`. Accepts one observation `(obs_size,)` or a batch
     `(n, obs_size)`; there is no observation normalisation to apply.
     """
-    run_dir = Path(run_dir)
-    cfg = config_lib.from_container(OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml")))
+    cfg, params = _load(Path(run_dir))
     env = make_env(cfg)
     actor = make_policy_actor(env, cfg)
-    params = run_dir_lib.load_params(run_dir / run_dir_lib.PARAMS_FILE)["actor"]
     num_seeds = jax.tree.leaves(params)[0].shape[0]
     if not 0 <= seed_index < num_seeds:
         raise ValueError(f"seed_index={seed_index} out of range; this run has {num_seeds} seed(s)")

@@ -20,17 +20,7 @@ import numpy as np
 from ahpso_jax import config as config_lib
 from ahpso_jax import run_dir as run_dir_lib
 from ahpso_jax.progress import Progress
-from ahpso_jax.training import make_train, seed_keys
-
-
-def compiler_options() -> dict:
-    """XLA options for our one program.
-
-    On CPU, LLVM optimisation level 1 instead of the default 2 cut compile time
-    by about a third on this project's programs with no measurable change in
-    run time (experiments/bench_ppo.py).
-    """
-    return {"xla_backend_optimization_level": 1} if jax.default_backend() == "cpu" else {}
+from ahpso_jax.training import compiler_options, make_train, seed_keys
 
 
 def run(cfg, run_dir: Path | None = None) -> dict:

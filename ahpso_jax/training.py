@@ -165,32 +165,35 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, n_segments, params_of, traces)
 
 
+def compiler_options() -> dict:
+    """XLA options for our one program.
+
+    On CPU, LLVM optimisation level 1 instead of the default 2 cut compile time
+    by about a third on this project's programs with no measurable change in
+    run time (experiments/bench_ppo.py).
+    """
+    return {"xla_backend_optimization_level": 1} if jax.default_backend() == "cpu" else {}
+
+
 def seed_keys(cfg) -> jax.Array:
     """One key per seed: seeds `cfg.seed, cfg.seed + 1, ...`, sharded by `shard_seeds`."""
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(cfg.seed, cfg.seed + cfg.num_seeds))
-    return shard_seeds(keys, draws_philox=cfg.algo == "ahpso_ppo")
+    return shard_seeds(keys)
 
 
-def shard_seeds(keys: jax.Array, draws_philox: bool = False) -> jax.Array:
-    """Spread the seed axis over as many devices as divide it evenly.
+def shard_seeds(keys):
+    """Spread the seed axis (the leading one of `keys`, an array or a pytree of them) over as
+    many devices as divide it evenly.
 
     `jax.jit(train)` follows the keys' sharding: one compiled program, each
     device running its share of the seeds (on CPU, one host device per core:
     see `host_devices.py`). With one device, or a seed count no device count
     divides, the keys are returned as they are.
-
-    `draws_philox`: the program draws with Philox (the swarm's generator,
-    `swarm/philox.py`). In JAX 0.10.2 Shardy, JAX's default
-    partitioner, cannot lower its `lax.mulhi` ("Unable to convert MHLO to
-    StableHLO"), so such programs are partitioned by GSPMD: this sets
-    `jax_use_shardy_partitioner=False` for the process, only when seeds are
-    actually sharded (XLA then logs a deprecation warning per compile).
     """
     devices = jax.devices()
-    n = max(d for d in range(1, len(devices) + 1) if keys.shape[0] % d == 0)
+    num_seeds = jax.tree.leaves(keys)[0].shape[0]
+    n = max(d for d in range(1, len(devices) + 1) if num_seeds % d == 0)
     if n == 1:
         return keys
-    if draws_philox:
-        jax.config.update("jax_use_shardy_partitioner", False)
     mesh = jax.sharding.Mesh(np.array(devices[:n]), ("seed",))
     return jax.device_put(keys, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("seed")))

@@ -79,7 +79,7 @@ def phase_program(env_name: str, overrides: list[str], chunk: int, num_seeds: in
     """A compiled `(params, opt_state, keys) -> metrics` for `num_seeds` phases side by side."""
     cfg = config.load([f"env={env_name}", "algo=ahpso_ppo"] + overrides)
     _, _, phase = hybrid.make_hybrid(training.make_env(cfg), cfg, 10, chunk_steps=chunk)
-    keys = training.shard_seeds(jax.random.split(jax.random.PRNGKey(1), num_seeds), draws_philox=True)
+    keys = training.shard_seeds(jax.random.split(jax.random.PRNGKey(1), num_seeds))
     if num_seeds == 1:
         fn = lambda p, o, k: phase(p, o, k[0]).metrics
     else:

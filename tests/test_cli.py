@@ -45,6 +45,13 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     with pytest.raises(ValueError, match="seed_index"):
         ahpso_jax.load_policy(run, seed_index=2)
 
+    returns = ahpso_jax.evaluate_run(run, episodes=3)  # [seeds, episodes], deterministic
+    assert returns.shape == (2, 3) and (returns >= 1).all()
+    np.testing.assert_array_equal(returns, ahpso_jax.evaluate_run(run, episodes=3, pole_mass_scale=1.0))
+    assert not np.array_equal(returns, ahpso_jax.evaluate_run(run, episodes=3, pole_length_scale=0.5))
+    with pytest.raises(ValueError, match="obs_noise=-1"):
+        ahpso_jax.evaluate_run(run, obs_noise=-1)
+
 
 def test_continuous_policy_is_in_env_units(cli, tmp_path):
     result = cli("algo=ppo", "env=inverted_pendulum", "total_timesteps=512", "ppo.num_envs=8", "ppo.num_steps=64",

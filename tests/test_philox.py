@@ -67,3 +67,18 @@ def test_polynomial_cos_2pi_is_as_accurate_as_float32_allows():
     assert np.max(np.abs(np.asarray(trig.cos_2pi(jnp.asarray(x)), np.float64) - ref)) < 1e-6
     t = np.linspace(-0.5, 0.5, 100_001).astype(np.float32)
     assert np.max(np.abs(np.asarray(trig.sin_pi(jnp.asarray(t)), np.float64) - np.sin(np.pi * t.astype(np.float64)))) < 1e-6
+
+
+def test_mulhi_is_lax_mulhi_and_lowers_sharded_under_shardy():
+    """Our uint64 product gives lax.mulhi's bits, and unlike lax.mulhi it lowers when the
+    batch is sharded over devices with Shardy, JAX's default partitioner, left on."""
+    from ahpso_jax.training import shard_seeds
+
+    x = jnp.concatenate([jnp.array([0, 1, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF], jnp.uint32),
+                         jax.random.bits(jax.random.PRNGKey(0), (9995,), jnp.uint32)])
+    np.testing.assert_array_equal(philox.mulhi(x), jax.lax.mulhi(philox._M, x))
+    assert philox.mulhi(x).dtype == jnp.uint32 and not jax.config.jax_enable_x64
+    sharded = shard_seeds(x.reshape(2, -1))
+    assert len(sharded.sharding.device_set) == min(2, len(jax.devices()))
+    np.testing.assert_array_equal(jax.jit(jax.vmap(philox.mulhi))(sharded).ravel(), jax.lax.mulhi(philox._M, x))
+    assert jax.config.jax_use_shardy_partitioner

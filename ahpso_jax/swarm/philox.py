@@ -38,13 +38,27 @@ _ROUNDS = 10
 _STREAM_BITS = 28  # elements per draw < 2^28; streams 0..15
 
 
+def mulhi(x: jax.Array) -> jax.Array:
+    """The high 32 bits of the 64-bit product `_M * x`, via a uint64 multiply.
+
+    `jax.lax.mulhi` gives the same bits, but Shardy (JAX's partitioner) cannot lower it
+    ("Unable to convert MHLO to StableHLO", JAX 0.10.2), so a program with seeds sharded over
+    devices had to switch the whole process to the deprecated GSPMD partitioner. 64-bit types
+    are enabled only while this product is traced. Measured against `lax.mulhi` on the
+    standalone swarm (D = 500, 1,000 iterations, interleaved, best of 15): 31.9-33.2 ms
+    against 32.4-39.9 ms, so no cost.
+    """
+    with jax.enable_x64(True):
+        return ((x.astype(jnp.uint64) * np.uint64(_M)) >> np.uint64(32)).astype(jnp.uint32)
+
+
 def philox2x32(k, x0, x1):
     """Philox2x32-10 of counter (x0, x1) under key k (uint32 arrays, broadcast) -> 2 uint32 words."""
     k, x0, x1 = (jnp.asarray(a, jnp.uint32) for a in (k, x0, x1))
     for r in range(_ROUNDS):
         if r:
             k = k + _W
-        x0, x1 = jax.lax.mulhi(_M, x0) ^ k ^ x1, _M * x0
+        x0, x1 = mulhi(x0) ^ k ^ x1, _M * x0
     return x0, x1
 
 
