@@ -93,6 +93,37 @@ def _segments(env, cfg, n_iterations):
     return init, segment, n_iterations // interval, lambda state: state.ppo.params
 
 
+def deterministic_batching(cfg) -> bool:
+    """`cfg.deterministic_batching`, where null means: on for ahpso_ppo, where it costs nothing
+    measurable, off for ppo and ddpg, where it costs 15-50% (docs: README, "A seed is a seed")."""
+    return cfg.algo == "ahpso_ppo" if cfg.deterministic_batching is None else cfg.deterministic_batching
+
+
+def map_seeds(f: Callable, xs):
+    """`jax.lax.map(f, xs)` over the leading (seed) axis, compiled the same way for any count.
+
+    Two things made one seed's numbers differ from the same seed's among others (inverted
+    pendulum PPO, last bits of the losses from iteration 3): a loop whose trip count XLA knows
+    to be one is removed and its body compiled into its surroundings, and slicing an axis of
+    size one is a free reshape where a longer axis needs a real slice, so XLA's fusions, and
+    with them the generated float code, differ. So the loop's count is hidden behind an
+    optimization barrier and an axis of one is padded to two (one seed's state copied once
+    more a segment; the pad is never computed on).
+    """
+    n = jax.tree.leaves(xs)[0].shape[0]
+    if n == 1:
+        xs = jax.tree.map(lambda x: jnp.concatenate([x, x]), xs)
+    first = jax.tree.map(lambda x: x[0], xs)
+    out = jax.tree.map(lambda s: jnp.zeros((max(n, 2),) + s.shape, s.dtype), jax.eval_shape(f, first))
+
+    def body(i, out):
+        y = f(jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, i, keepdims=False), xs))
+        return jax.tree.map(lambda o, v: jax.lax.dynamic_update_index_in_dim(o, v, i, 0), out, y)
+
+    out = jax.lax.fori_loop(0, jax.lax.optimization_barrier(jnp.int32(n)), body, out)
+    return jax.tree.map(lambda o: o[:n], out)
+
+
 def make_train(cfg, progress: Callable | None = None) -> Trainer:
     """Build the pure training function for `cfg`.
 
@@ -120,42 +151,61 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
 
     traces = []
 
-    def train(keys):
-        traces.append(keys.shape)  # runs at trace time only
-        # One seed: no batch axis at all. The same numbers (tests/test_training.py),
-        # but XLA's CPU code for size-1 batched matmuls is ~20% slower than plain ones.
-        num_seeds = keys.shape[0]
-        batched = num_seeds > 1
-        over_seeds = jax.vmap if batched else (lambda f: f)
-        keys = keys if batched else keys[0]
-        split = over_seeds(jax.random.split)(keys)  # [..., 2, key]
-        k_init, k_eval = split[..., 0, :], split[..., 1, :]
-        state = over_seeds(init)(k_init)
+    mesh = seed_mesh(cfg.num_seeds)
+    num_seeds = cfg.num_seeds
+    num_local = num_seeds if mesh is None else num_seeds // mesh.size  # seeds per device
+    if deterministic_batching(cfg):
+        over_seeds = map_seeds
+    elif num_local == 1:  # no batch axis at all: XLA's CPU code for size-1 batched matmuls is ~20% slower
+        over_seeds = lambda f, xs: jax.tree.map(lambda y: y[None], f(jax.tree.map(lambda x: x[0], xs)))  # noqa: E731
+    else:
+        over_seeds = lambda f, xs: jax.vmap(f)(xs)  # noqa: E731
+
+    def train_local(keys):
+        """`train` on one device's seeds [num_local]: `over_seeds` runs each segment for all of
+        them, vmapped (fast) or one after another (`map_seeds`: a seed's numbers are then its
+        own, whatever runs beside it). The progress report is reduced across devices."""
+        split = jax.vmap(jax.random.split)(keys)  # elementwise threefry: batch-size independent
+        k_init, k_eval = split[:, 0], split[:, 1]
+        state = over_seeds(init, k_init)
 
         def body(carry, i):
             state, swarm_steps = carry
-            state, metrics = over_seeds(segment)(state)
-            if batched:  # [seeds, per_segment] -> [per_segment, seeds]
-                metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)
+            state, metrics = over_seeds(segment, state)  # [local seeds, per_segment]
+            metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, local seeds]
             if "env_steps_swarm_phase" in metrics:  # float: a display count, summed over seeds
                 swarm_steps = swarm_steps + metrics["env_steps_swarm_phase"].sum().astype(jnp.float32)
             if progress is not None:
                 report = ((i + 1) % progress_every == 0) | (i == n_segments - 1)
-                # Means and sums over seeds, reduced on the devices: a sharded [seeds] operand would be
-                # gathered to one device for the callback (XLA warns, and it costs a copy).
-                mean = jnp.nanmean(metrics["return_mean"][-1])
-                steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_seeds) + swarm_steps
-                jax.lax.cond(report, lambda: jax.debug.callback(progress, i, mean, steps, ordered=False),
-                             lambda: None)
+                returns = metrics["return_mean"][-1]
+                finite = jnp.isfinite(returns)
+                sums = jnp.stack([jnp.where(finite, returns, 0.0).sum(), finite.sum().astype(jnp.float32),
+                                  swarm_steps])
+                sums = report_sums(sums)
+                steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_seeds) + sums[2]
+                jax.lax.cond(report & is_reporter(), lambda: jax.debug.callback(
+                    progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
             return (state, swarm_steps), metrics
 
         (state, _), metrics = jax.lax.scan(body, (state, jnp.float32(0)), jnp.arange(n_segments))
-        metrics = flatten(metrics)
-        final = over_seeds(finish)(state, k_eval)
-        if not batched:  # restore the seed axis: state [1, ...], metrics [I, 1], final [1, E]
-            state, final = jax.tree.map(lambda x: x[None], (state, final))
-            metrics = jax.tree.map(lambda x: x[:, None], metrics)
+        metrics = jax.tree.map(lambda x: jnp.moveaxis(flatten(x), 1, 0), metrics)  # [local seeds, iterations]
+        final = over_seeds(lambda a: finish(*a), (state, k_eval))
         return state, metrics, final
+
+    if mesh is None:
+        report_sums, is_reporter, run_local = (lambda x: x), (lambda: True), train_local
+    else:  # one program per device over its seeds; the progress sums are added across devices
+        report_sums = lambda x: jax.lax.psum(x, "seed")  # noqa: E731
+        is_reporter = lambda: jax.lax.axis_index("seed") == 0  # noqa: E731
+        spec = jax.sharding.PartitionSpec("seed")
+        run_local = jax.shard_map(train_local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
+
+    def train(keys):
+        traces.append(keys.shape)  # runs at trace time only
+        if keys.shape[0] != num_seeds:
+            raise ValueError(f"train got {keys.shape[0]} keys; this trainer was built for num_seeds={num_seeds}")
+        state, metrics, final = run_local(keys)
+        return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics), final  # metrics [I, S]
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)
@@ -181,6 +231,14 @@ def seed_keys(cfg) -> jax.Array:
     return shard_seeds(keys)
 
 
+def seed_mesh(num_seeds: int):
+    """The mesh the seed axis is sharded over: as many devices as divide `num_seeds` evenly;
+    None when that is one device."""
+    devices = jax.devices()
+    n = max(d for d in range(1, len(devices) + 1) if num_seeds % d == 0)
+    return None if n == 1 else jax.sharding.Mesh(np.array(devices[:n]), ("seed",))
+
+
 def shard_seeds(keys):
     """Spread the seed axis (the leading one of `keys`, an array or a pytree of them) over as
     many devices as divide it evenly.
@@ -190,10 +248,7 @@ def shard_seeds(keys):
     see `host_devices.py`). With one device, or a seed count no device count
     divides, the keys are returned as they are.
     """
-    devices = jax.devices()
-    num_seeds = jax.tree.leaves(keys)[0].shape[0]
-    n = max(d for d in range(1, len(devices) + 1) if num_seeds % d == 0)
-    if n == 1:
+    mesh = seed_mesh(jax.tree.leaves(keys)[0].shape[0])
+    if mesh is None:
         return keys
-    mesh = jax.sharding.Mesh(np.array(devices[:n]), ("seed",))
     return jax.device_put(keys, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("seed")))

@@ -46,7 +46,7 @@ TINY = ["algo=ddpg", "env=inverted_pendulum", "total_timesteps=1024", "ppo.num_e
 
 
 def test_same_seed_same_metrics():
-    cfg = config.load(TINY + ["num_seeds=2"])
+    cfg = config.load(TINY + ["num_seeds=2", "env=cartpole"])  # cartpole: compiles in a fifth of the pendulum's time
     trainer = training.make_train(cfg)
     train = jax.jit(trainer.train)
     a = jax.tree.map(np.asarray, train(training.seed_keys(cfg))[1])
