@@ -1,29 +1,51 @@
 """Does it reproduce? The paper's Fig. 5 (CartPole) and Fig. 6 (inverted pendulum), 16 seeds, with intervals.
 
-    cd experiments && python reproduce.py --figure fig5       # cartpole, ~3 min on 2 cores
-    cd experiments && python reproduce.py --figure fig6       # inverted pendulum, ~12 min
+    cd experiments && python reproduce.py --figure fig5       # cartpole, ~9 min on 2 cores
+    cd experiments && python reproduce.py --figure fig6       # inverted pendulum, ~37 min
+    python reproduce.py --figure fig5 --ablations ""          # the three algorithms only
     python reproduce.py --figure fig5 --quick --out DIR       # tiny budgets: what the tests run
 
-Trains PPO, AHPSO-PPO and DDPG with the env's shipped defaults on the same
-seeds (0-15; each algorithm one program, seeds vmapped and sharded). AHPSO-PPO
-is the default hybrid: Table 1, theta <- gbest, the critic update on. PPO and
-AHPSO-PPO share their network and PPO settings exactly; DDPG has its own
-(2x64 tanh actor as the paper's DDPG, 2x64 relu critic, `ddpg.*` defaults),
-and one DDPG iteration spans the env steps of one PPO iteration, so the
-PPO-iteration axis compares the same env steps of each learner's own data.
+Trains, with the env's shipped defaults on the same seeds (0-15; each run one
+program, seeds vmapped and sharded):
+- PPO, AHPSO-PPO and DDPG (`MAIN`). AHPSO-PPO is the default hybrid: Table 1,
+  theta <- gbest, the critic update on. PPO and AHPSO-PPO share their network
+  and PPO settings exactly; DDPG has its own (2x64 tanh actor as the paper's
+  DDPG, 2x64 relu critic, `ddpg.*` defaults), and one DDPG iteration spans the
+  env steps of one PPO iteration, so the PPO-iteration axis compares the same
+  env steps of each learner's own data;
+- the ablations (`ABLATIONS`), each AHPSO-PPO with one thing changed: plain
+  PSO for AHPSO (`swarm.method=pso`), no critic update (the paper's literal
+  hybrid), verified acceptance; and PPO given AHPSO-PPO's real env steps
+  (its mean per seed, rounded up to whole PPO iterations) as its own budget.
+
+Then evaluates the final policies of PPO, AHPSO-PPO and DDPG on perturbed
+environments (`PERTURBATIONS`, `envs.make`'s options: pole mass and length
+scaled by 0.5-2, Gaussian observation noise, action noise), one knob at a
+time, 32 deterministic episodes per seed on the same start states.
 
 Writes `experiments/results/fig5_cartpole/` (or `fig6_inverted_pendulum/`):
 - `figure.png`: the paper-style figure, mean training return per PPO
   iteration with a pointwise 95% bootstrap band across seeds, and the same
   against real env steps (the swarm's included) and wall-clock;
-- `table.md`: per algorithm, as IQM [95% CI] across seeds (rliable): the
-  final deterministic return, the mean training return over the run, and the
-  PPO iterations, real env steps and seconds until a seed's training return
-  first reaches each threshold (seeds that never reach it count as the run's
-  end: a lower bound, and the table says how many reached it); then the
-  probability that an AHPSO-PPO seed beats a PPO seed, with its CI;
-- `per_seed.csv` (every number the table is computed from) and `curves.csv`
-  (each seed's training return, env steps and time per PPO iteration).
+  `ablations.png`: the same for AHPSO-PPO, PPO and the ablations;
+- `table.md`: per run, as IQM [95% CI] across seeds (rliable): the final
+  deterministic return, the mean training return over the run, and the PPO
+  iterations, real env steps and seconds until a seed's training return first
+  reaches each threshold (seeds that never reach it count one iteration past
+  their run's end and the run's last env steps and seconds: lower bounds; the
+  table says how many reached it); the probability that a seed of each run
+  beats a PPO seed, with its CI; the swarm's phases;
+- `robustness.md`, `robustness.png`, `robustness.csv`: return against each
+  perturbation's strength, IQM [95% CI], and P(AHPSO-PPO beats PPO) on the
+  mean over all perturbed settings;
+- `per_seed.csv` (every number the tables are computed from) and `curves.csv`
+  (each seed's training return, env steps and time per PPO iteration, to
+  keep the file small as many rows per seed as the shortest run has: a run
+  k times longer keeps every k-th iteration (k rounded up) and its last, so
+  `ppo:same_steps` is thinned, and so are PPO's and DDPG's runs, a little
+  longer than AHPSO-PPO's whole cycles (292 iterations against 290 on
+  cartpole, 146 against 145 on the pendulum: every 2nd); the tables and
+  figures use every iteration).
 """
 
 from __future__ import annotations
@@ -40,21 +62,37 @@ host_devices.split_cpu()
 
 import numpy as np  # noqa: E402
 
-from ahpso_jax import config, stats  # noqa: E402
+from ahpso_jax import config, evaluate_run, stats  # noqa: E402
 from ahpso_jax.run_dir import forward_fill  # noqa: E402
 from ahpso_jax.train import run  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 FIGURES = {"fig5": ("cartpole", (400, 475)), "fig6": ("inverted_pendulum", (400, 450))}
-ALGOS = ("ppo", "ahpso_ppo", "ddpg")
+MAIN = {"ppo": ["algo=ppo"], "ahpso_ppo": ["algo=ahpso_ppo"], "ddpg": ["algo=ddpg"]}
+SAME_STEPS = "ppo:same_steps"  # PPO with AHPSO-PPO's real env steps per seed as its budget
+ABLATIONS = {
+    "ahpso_ppo:pso": ["algo=ahpso_ppo", "swarm.method=pso"],
+    "ahpso_ppo:no_critic": ["algo=ahpso_ppo", "swarm.critic_update=false"],
+    "ahpso_ppo:verified": ["algo=ahpso_ppo", "swarm.accept=verified"],
+    SAME_STEPS: ["algo=ppo"],
+}
+NOMINAL = {"pole_mass_scale": 1.0, "pole_length_scale": 1.0, "obs_noise": 0.0, "action_noise": 0.0}
+PERTURBATIONS = {  # action_noise: a probability of a random action on cartpole, std / half the range on the pendulum
+    "pole_mass_scale": (0.5, 0.75, 1.0, 1.5, 2.0),
+    "pole_length_scale": (0.5, 0.75, 1.0, 1.5, 2.0),
+    "obs_noise": (0.0, 0.02, 0.05, 0.1, 0.2),
+    "action_noise": (0.0, 0.1, 0.2, 0.3, 0.5),
+}
+QUICK_PERTURBATIONS = {"pole_length_scale": (1.0, 0.5), "obs_noise": (0.0, 0.1)}
+ROBUSTNESS_EPISODES = 32
 QUICK = ["total_timesteps=8192", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2", "ddpg.warmup_steps=512"]
 
 
-def train(env: str, algo: str, seeds: int, extra: list[str], run_dir: Path) -> tuple[dict, dict]:
-    """Train one algorithm for all seeds; returns (summary, curves [iterations, seeds])."""
+def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path) -> tuple[dict, dict]:
+    """Train one run for all seeds; returns (summary, curves [iterations, seeds])."""
     shutil.rmtree(run_dir, ignore_errors=True)
-    cfg = config.load([f"env={env}", f"algo={algo}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra)
+    cfg = config.load([f"env={env}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra + overrides)
     summary = run(cfg, run_dir)
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
     ids = sorted({r["seed"] for r in rows}, key=int)
@@ -66,25 +104,34 @@ def train(env: str, algo: str, seeds: int, extra: list[str], run_dir: Path) -> t
                      "wall": column("wall_time_s")}
 
 
+def same_steps_budget(hybrid: dict, cfg_overrides: list[str], env: str) -> str:
+    """`total_timesteps=` AHPSO-PPO's mean real env steps per seed, rounded up to whole PPO iterations."""
+    cfg = config.load([f"env={env}"] + cfg_overrides)
+    per_iteration = cfg.ppo.num_envs * cfg.ppo.num_steps
+    steps = int(np.ceil(np.mean(hybrid["env_steps_per_seed"]) / per_iteration)) * per_iteration
+    return f"total_timesteps={steps}"
+
+
 def first_reach(filled: np.ndarray, threshold: float) -> np.ndarray:
     """Per seed, the index of the first iteration at or above `threshold`; -1 if never."""
     hit = filled >= threshold
     return np.where(hit.any(axis=0), hit.argmax(axis=0), -1)
 
 
-def per_seed_numbers(summary: dict, curves: dict, thresholds, never: int) -> dict:
-    """The table's per-seed numbers. A seed that never reaches a threshold counts `never` PPO
-    iterations (the same for every algorithm: one past the longest run) and its run's last env
-    steps and seconds: lower bounds."""
+def per_seed_numbers(summary: dict, curves: dict, thresholds) -> dict:
+    """The table's per-seed numbers. A seed that never reaches a threshold counts one PPO
+    iteration past its run's end (the three algorithms' runs are equally long) and its run's
+    last env steps and seconds: lower bounds."""
     filled = forward_fill(curves["return"])
-    out = {"final_return": np.array(summary["final_return"]), "mean_training_return": np.nanmean(filled, axis=0)}
+    out = {"final_return": np.array(summary["final_return"]), "mean_training_return": np.nanmean(filled, axis=0),
+           "env_steps_total": np.array(summary["env_steps_per_seed"], float)}
     n, seeds = filled.shape
     for t in thresholds:
         i = first_reach(filled, t)
         reached = i >= 0
         last = np.where(reached, i, n - 1)
         out[f"reached_{t}"] = reached.astype(float)
-        out[f"iterations_to_{t}"] = np.where(reached, i + 1, never).astype(float)  # 1-based
+        out[f"iterations_to_{t}"] = np.where(reached, i + 1, n + 1).astype(float)  # 1-based
         out[f"env_steps_to_{t}"] = curves["env_steps"][last, np.arange(seeds)]
         out[f"s_to_{t}"] = curves["wall"][last, np.arange(seeds)]
     return out
@@ -95,26 +142,53 @@ def fmt(triple, digits=0) -> str:
     return f"{point:,.{digits}f} [{lo:,.{digits}f}, {hi:,.{digits}f}]"
 
 
-def write_table(path: Path, env: str, seeds: int, numbers: dict, thresholds, reps: int) -> str:
-    lines = [f"# {env}: PPO, AHPSO-PPO and DDPG, {seeds} seeds, shipped defaults; IQM [95% CI] across seeds", "",
-             "| algo | final return | mean training return over the run | " + " | ".join(
-                 f"to {t}: seeds reached, PPO iterations, real env steps, s" for t in thresholds) + " |",
-             "|---|---|---|" + "---|" * len(thresholds)]
-    for algo, num in numbers.items():
-        ci = lambda x: stats.iqm_ci(x, reps=reps)
+def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict, thresholds, reps: int) -> str:
+    ci = lambda x: stats.iqm_ci(x, reps=reps)  # noqa: E731
+    lines = [f"# {env}: PPO, AHPSO-PPO, DDPG and the ablations, {seeds} seeds, shipped defaults; "
+             "IQM [95% CI] across seeds", "",
+             "| run | final return | mean training return over the run | " + " | ".join(
+                 f"to {t}: seeds reached, PPO iterations, real env steps, s" for t in thresholds)
+             + " | real env steps per seed | train s |",
+             "|---|---|---|" + "---|" * len(thresholds) + "---|---|"]
+    for name, num in numbers.items():
         cells = [fmt(ci(num["final_return"])), fmt(ci(num["mean_training_return"]))]
         for t in thresholds:
             cells.append(f"{int(num[f'reached_{t}'].sum())}/{seeds}, {fmt(ci(num[f'iterations_to_{t}']))}, "
                          f"{fmt(ci(num[f'env_steps_to_{t}']))}, {fmt(ci(num[f's_to_{t}']), 1)}")
-        lines.append(f"| {algo} | " + " | ".join(cells) + " |")
-    lines += ["", "Probability that an AHPSO-PPO seed beats a PPO seed (ties count half), [95% CI]:", ""]
-    for key, label in (("final_return", "final return"), ("mean_training_return", "mean training return over the run")):
-        p = stats.probability_of_improvement(numbers["ahpso_ppo"][key], numbers["ppo"][key], reps=reps)
-        lines.append(f"- {label}: {p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]")
-    for t in thresholds:  # fewer iterations is better: P(AHPSO-PPO needs fewer)
-        p = stats.probability_of_improvement(-numbers["ahpso_ppo"][f"iterations_to_{t}"],
-                                             -numbers["ppo"][f"iterations_to_{t}"], reps=reps)
-        lines.append(f"- fewer PPO iterations to {t}: {p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]")
+        cells += [f"{np.mean(num['env_steps_total']):,.0f}", f"{summaries[name]['train_time_s']:.1f}"]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+
+    def p_better(a, b):  # P(a seed of `a` beats a seed of `b`) [CI], ties count half
+        p = stats.probability_of_improvement(a, b, reps=reps)
+        return f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]"
+
+    ppo = numbers["ppo"]
+    lines += ["", "Probability that a seed of the run beats a PPO seed (ties count half), [95% CI]; "
+              "fewer iterations or env steps to a threshold count as better:", "",
+              "| run | final return | mean training return | " + " | ".join(
+                  f"fewer iterations to {t} | fewer real env steps to {t}" for t in thresholds) + " |",
+              "|---|---|---|" + "---|---|" * len(thresholds)]
+    for name, num in numbers.items():
+        if name == "ppo":
+            continue
+        cells = [p_better(num["final_return"], ppo["final_return"]),
+                 p_better(num["mean_training_return"], ppo["mean_training_return"])]
+        for t in thresholds:
+            cells += [p_better(-num[f"iterations_to_{t}"], -ppo[f"iterations_to_{t}"]),
+                      p_better(-num[f"env_steps_to_{t}"], -ppo[f"env_steps_to_{t}"])]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+
+    lines += ["", "The swarm's phases (all seeds together): how often gbest beat the PPO actor on its own fitness "
+              "episodes, by how much, how often it was adopted, and under `verified` the gain that held on "
+              "fresh episodes:", "",
+              "| run | phases per seed | gbest beat the actor | mean gain per phase | adopted | "
+              "mean gain on fresh episodes |", "|---|---|---|---|---|---|"]
+    for name, summary in summaries.items():
+        if "swarm_phases" in summary:
+            verified = summary.get("swarm_verified_gain_mean")
+            lines.append(f"| {name} | {summary['swarm_phases']} | {summary['swarm_phases_that_improved']:.0%} | "
+                         f"{summary['swarm_gain_mean']:.1f} | {summary['swarm_accepted_fraction']:.0%} | "
+                         f"{'' if verified is None else f'{verified:.1f}'} |")
     md = "\n".join(lines) + "\n"
     path.write_text(md)
     return md
@@ -124,74 +198,164 @@ def write_csvs(out: Path, numbers: dict, curves: dict) -> None:
     with open(out / "per_seed.csv", "w", newline="") as f:
         w = csv.writer(f)
         keys = list(next(iter(numbers.values())))
-        w.writerow(["algo", "seed", *keys])
-        for algo, num in numbers.items():
+        w.writerow(["run", "seed", *keys])
+        for name, num in numbers.items():
             for s in range(len(num["final_return"])):
-                w.writerow([algo, s, *(f"{num[k][s]:.6g}" for k in keys)])
+                w.writerow([name, s, *(f"{num[k][s]:.6g}" for k in keys)])
+    points = min(c["return"].shape[0] for c in curves.values())
     with open(out / "curves.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["algo", "seed", "iteration", "env_steps", "wall_time_s", "return_mean"])
-        for algo, c in curves.items():
+        w.writerow(["run", "seed", "iteration", "env_steps", "wall_time_s", "return_mean"])
+        for name, c in curves.items():
+            n = c["return"].shape[0]
+            stride = -(-n // points)  # a longer run keeps every stride-th iteration and its last
+            rows = sorted(set(range(stride - 1, n, stride)) | {n - 1})
             for s in range(c["return"].shape[1]):
-                for i in range(c["return"].shape[0]):
+                for i in rows:
                     r = c["return"][i, s]
-                    w.writerow([algo, s, i + 1, int(c["env_steps"][i, s]), f"{c['wall'][i, s]:.3f}",
-                                "" if np.isnan(r) else f"{r:.2f}"])
+                    w.writerow([name, s, i + 1, int(c["env_steps"][i, s]), f"{c['wall'][i, s]:.2f}",
+                                "" if np.isnan(r) else f"{r:.1f}"])
 
 
-def plot(path: Path, env: str, seeds: int, curves: dict, thresholds, reps: int) -> None:
+def plot(path: Path, title: str, curves: dict, thresholds, reps: int, max_iteration: int) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), dpi=90)
-    for algo, c in curves.items():
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), dpi=80)
+    for name, c in curves.items():
         filled = forward_fill(c["return"])
         point, lo, hi = stats.interval(filled.T, stats.mean, reps=reps)
         xs = (np.arange(1, len(point) + 1), np.mean(c["env_steps"], axis=1), c["wall"][:, 0])
         for ax, x in zip(axes, xs):
-            (line,) = ax.plot(x, point, lw=1.4, label=algo)
-            ax.fill_between(x, lo, hi, alpha=0.2, color=line.get_color())
+            (line,) = ax.plot(x, point, lw=1.3, label=name)
+            ax.fill_between(x, lo, hi, alpha=0.18, color=line.get_color())
     for ax, label in zip(axes, ("PPO iteration (the paper's epochs)", "real env steps (mean over seeds)",
                                 "wall-clock (s)")):
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
         for t in thresholds:
             ax.axhline(t, color="k", lw=0.5, ls=":")
+    axes[0].set_xlim(0, max_iteration)
     axes[1].set_xscale("log")
+    axes[2].set_xscale("log")
     axes[0].set_ylabel("training return, mean (95% CI)")
-    axes[0].legend(loc="lower right")
-    fig.suptitle(f"{env}: PPO, AHPSO-PPO and DDPG, {seeds} seeds")
+    axes[0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def robustness(run_dirs: dict, perturbations: dict, episodes: int) -> dict:
+    """{run: {(knob, value): per-seed mean return [seeds]}} of the final deterministic policies,
+    each knob varied alone; the nominal env is evaluated once per run."""
+    out = {}
+    for name, run_dir in run_dirs.items():
+        nominal = evaluate_run(run_dir, episodes=episodes, seed=1000).mean(axis=1)
+        out[name] = {}
+        for knob, values in perturbations.items():
+            for v in values:
+                out[name][knob, v] = nominal if v == NOMINAL[knob] else evaluate_run(
+                    run_dir, episodes=episodes, seed=1000, **{knob: v}).mean(axis=1)
+        print(f"robustness: {name} done", flush=True)
+    return out
+
+
+def write_robustness(out: Path, env: str, seeds: int, results: dict, perturbations: dict, episodes: int,
+                     reps: int) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(out / "robustness.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["run", "perturbation", "value", "seed", "return_mean"])
+        for name, by_setting in results.items():
+            for (knob, v), returns in by_setting.items():
+                w.writerows([name, knob, v, s, f"{r:.2f}"] for s, r in enumerate(returns))
+    units = {"action_noise": "probability of a random action" if env.startswith("cartpole")
+             else "std / half the action range", "obs_noise": "std, observation units"}
+    lines = [f"# {env}: final policies on perturbed environments, {seeds} seeds x {episodes} episodes, "
+             "one knob at a time; return IQM [95% CI] across seeds", ""]
+    fig, axes = plt.subplots(1, len(perturbations), figsize=(4.2 * len(perturbations), 3.8), dpi=80, squeeze=False)
+    for ax, (knob, values) in zip(axes[0], perturbations.items()):
+        lines += [f"| {knob} ({units.get(knob, 'x nominal')}) | " + " | ".join(f"{v:g}" for v in values) + " |",
+                  "|---|" + "---|" * len(values)]
+        for name, by_setting in results.items():
+            cis = [stats.iqm_ci(by_setting[knob, v], reps=reps) for v in values]
+            lines.append(f"| {name} | " + " | ".join(fmt(c) for c in cis) + " |")
+            point, lo, hi = np.array(cis).T
+            (line,) = ax.plot(values, point, marker="o", ms=3, lw=1.3, label=name)
+            ax.fill_between(values, lo, hi, alpha=0.18, color=line.get_color())
+        lines.append("")
+        if knob.endswith("_scale"):
+            ax.set_xscale("log", base=2)
+            ax.set_xticks(values, [f"{v:g}" for v in values])
+            ax.minorticks_off()
+        ax.set_xlabel(f"{knob} ({units.get(knob, 'x nominal')})")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("return, IQM (95% CI)")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{env}: final policies on perturbed environments ({seeds} seeds)")
+    fig.tight_layout()
+    fig.savefig(out / "robustness.png")
+    plt.close(fig)
+    perturbed = {name: np.mean([r for (knob, v), r in by.items() if v != NOMINAL[knob]], axis=0)
+                 for name, by in results.items()}
+    lines += ["Mean return over every perturbed setting, per seed: " + "; ".join(
+        f"{name} {fmt(stats.iqm_ci(r, reps=reps))}" for name, r in perturbed.items()) + ".", ""]
+    if "ahpso_ppo" in perturbed and "ppo" in perturbed:
+        p = stats.probability_of_improvement(perturbed["ahpso_ppo"], perturbed["ppo"], reps=reps)
+        lines.append(f"P(an AHPSO-PPO seed beats a PPO seed on it) = {p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}].")
+    md = "\n".join(lines) + "\n"
+    (out / "robustness.md").write_text(md)
+    return md
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--figure", choices=sorted(FIGURES), required=True)
     ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--ablations", default=",".join(ABLATIONS),
+                    help=f"comma-separated, of: {', '.join(ABLATIONS)} (default all; '' for none)")
     ap.add_argument("--quick", action="store_true", help="tiny budgets and 2 seeds (the tests)")
     ap.add_argument("--out", type=Path, help="output folder (default experiments/results/<figure>_<env>)")
     args = ap.parse_args(argv)
+    ablations = [a for a in args.ablations.split(",") if a]
+    unknown = [a for a in ablations if a not in ABLATIONS]
+    if unknown:
+        ap.error(f"unknown ablation(s) {', '.join(unknown)}; valid: {', '.join(ABLATIONS)}")
     env, thresholds = FIGURES[args.figure]
     seeds = 2 if args.quick else args.seeds
     out = args.out or RESULTS / f"{args.figure}_{env}"
     out.mkdir(parents=True, exist_ok=True)
     extra = QUICK if args.quick else []
+    runs = {**MAIN, **{a: ABLATIONS[a] for a in ablations}}
     summaries, curves = {}, {}
-    for algo in ALGOS:
-        summaries[algo], curves[algo] = train(env, algo, seeds, extra, out / "runs" / algo)
-        print(algo, f"final return mean {summaries[algo]['final_return_mean']:.1f}, "
-              f"train {summaries[algo]['train_time_s']:.1f} s", flush=True)
-    shutil.rmtree(out / "runs")  # what the table needs is in the CSVs
-    never = max(c["return"].shape[0] for c in curves.values()) + 1
-    numbers = {algo: per_seed_numbers(summaries[algo], curves[algo], thresholds, never) for algo in ALGOS}
-    write_csvs(out, numbers, curves)
+    for name, overrides in runs.items():
+        if name == SAME_STEPS:
+            overrides = overrides + [same_steps_budget(summaries["ahpso_ppo"], extra + overrides, env)]
+        summaries[name], curves[name] = train(env, overrides, seeds, extra, out / "runs" / name.replace(":", "-"))
+        print(name, f"final return mean {summaries[name]['final_return_mean']:.1f}, "
+              f"train {summaries[name]['train_time_s']:.1f} s", flush=True)
     reps = 200 if args.quick else stats.REPS
-    plot(out / "figure.png", env, seeds, curves, thresholds, min(reps, 1000))
-    md = write_table(out / "table.md", env, seeds, numbers, thresholds, reps)
+    perturbations = QUICK_PERTURBATIONS if args.quick else PERTURBATIONS
+    episodes = 4 if args.quick else ROBUSTNESS_EPISODES
+    robust = robustness({name: out / "runs" / name for name in MAIN}, perturbations, episodes)
+    shutil.rmtree(out / "runs")  # what the tables need is in the CSVs
+    numbers = {name: per_seed_numbers(summaries[name], curves[name], thresholds) for name in runs}
+    write_csvs(out, numbers, curves)
+    main_length = curves["ppo"]["return"].shape[0]
+    plot(out / "figure.png", f"{env}: PPO, AHPSO-PPO and DDPG, {seeds} seeds",
+         {name: curves[name] for name in MAIN}, thresholds, min(reps, 1000), main_length)
+    if ablations:
+        plot(out / "ablations.png", f"{env}: AHPSO-PPO, PPO and the ablations, {seeds} seeds",
+             {name: curves[name] for name in runs if name != "ddpg"}, thresholds, min(reps, 1000), main_length)
+    md = write_table(out / "table.md", env, seeds, numbers, summaries, thresholds, reps)
+    md += "\n" + write_robustness(out, env, seeds, robust, perturbations, episodes, reps)
     (out / "timing.json").write_text(json.dumps(
         {a: {k: s[k] for k in ("compile_time_s", "train_time_s", "wall_time_s")} for a, s in summaries.items()},
         indent=2) + "\n")

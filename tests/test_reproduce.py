@@ -9,20 +9,35 @@ from conftest import ROOT
 
 def test_quick_fig5_writes_figure_table_and_per_seed_csvs(tmp_path):
     out = tmp_path / "fig5"
-    result = subprocess.run([sys.executable, "reproduce.py", "--figure", "fig5", "--quick", "--out", str(out)],
+    # one ablation, the one with logic of its own (the others are config overrides, tested in test_hybrid)
+    result = subprocess.run([sys.executable, "reproduce.py", "--figure", "fig5", "--quick", "--out", str(out),
+                             "--ablations", "ppo:same_steps"],
                             cwd=ROOT / "experiments", capture_output=True, text=True, timeout=400)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert sorted(p.name for p in out.iterdir()) == ["curves.csv", "figure.png", "per_seed.csv", "table.md",
-                                                     "timing.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "ablations.png", "curves.csv", "figure.png", "per_seed.csv", "robustness.csv", "robustness.md",
+        "robustness.png", "table.md", "timing.json"]
+    runs = ("ppo", "ahpso_ppo", "ddpg", "ppo:same_steps")
     table = (out / "table.md").read_text()
-    for algo in ("ppo", "ahpso_ppo", "ddpg"):
-        assert f"| {algo} |" in table
-    assert "Probability that an AHPSO-PPO seed beats a PPO seed" in table
+    for name in runs:
+        assert f"| {name} |" in table
+    assert "Probability that a seed of the run beats a PPO seed" in table
     rows = list(csv.DictReader(open(out / "per_seed.csv")))
-    assert [(r["algo"], r["seed"]) for r in rows] == [(a, s) for a in ("ppo", "ahpso_ppo", "ddpg") for s in "01"]
+    assert [(r["run"], r["seed"]) for r in rows] == [(a, s) for a in runs for s in "01"]
     assert all(0 < float(r["final_return"]) <= 50 for r in rows)  # max_episode_steps=50 in --quick
+    steps = {r["run"]: float(r["env_steps_total"]) for r in rows if r["seed"] == "0"}
+    hybrid_mean = sum(float(r["env_steps_total"]) for r in rows if r["run"] == "ahpso_ppo") / 2
+    # PPO given the hybrid's steps: its mean per seed, rounded up to whole iterations of 512
+    assert steps["ppo:same_steps"] == -(-hybrid_mean // 512) * 512 > steps["ppo"]
     curves = list(csv.DictReader(open(out / "curves.csv")))
-    assert {r["algo"] for r in curves} == {"ppo", "ahpso_ppo", "ddpg"}
-    hybrid = [r for r in curves if r["algo"] == "ahpso_ppo" and r["seed"] == "0"]
-    ppo = [r for r in curves if r["algo"] == "ppo" and r["seed"] == "0"]
+    assert {r["run"] for r in curves} == set(runs)
+    hybrid = [r for r in curves if r["run"] == "ahpso_ppo" and r["seed"] == "0"]
+    ppo = [r for r in curves if r["run"] == "ppo" and r["seed"] == "0"]
     assert int(hybrid[-1]["env_steps"]) > int(ppo[-1]["env_steps"])  # the swarm's real steps are counted
+
+    robust = list(csv.DictReader(open(out / "robustness.csv")))  # the final policies of the three algorithms
+    settings = [("pole_length_scale", "1.0"), ("pole_length_scale", "0.5"), ("obs_noise", "0.0"), ("obs_noise", "0.1")]
+    assert [(r["run"], r["perturbation"], r["value"], r["seed"]) for r in robust] == [
+        (a, k, v, s) for a in runs[:3] for k, v in settings for s in "01"]
+    assert all(0 < float(r["return_mean"]) <= 50 for r in robust)
+    assert "P(an AHPSO-PPO seed beats a PPO seed on it)" in (out / "robustness.md").read_text()
