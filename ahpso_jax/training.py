@@ -1,14 +1,16 @@
 """The whole run as one jitted program: `make_train(cfg) -> train(keys)`.
 
 `train` takes one PRNG key per seed (a leading seed axis, sharded over the
-devices by `seed_keys`) and returns the
-final learner state, the stacked per-iteration metrics `[iterations, seeds]`
-and the final deterministic evaluation `[seeds, eval_episodes]`. Inside, one
-`lax.scan` runs the iterations; the seed axis is a `jax.vmap` *inside* the scan
-body rather than around the whole `train`, so the progress callback fires once
-per iteration for all seeds, not once per seed. The two are the
-same computation; users who want `jax.vmap(train)` over their own batch axis
-can vmap `make_train(cfg).train_one`.
+devices by `seed_keys`) and returns the final learner state, the stacked
+per-iteration metrics `[iterations, seeds]` and the final deterministic
+evaluation `[seeds, eval_episodes]`. Each device runs its share of the seeds
+(`shard_map`); inside, one `lax.scan` runs the segments, and each segment runs
+for all of the device's seeds *inside* the scan body, so the progress callback
+fires once per segment for all seeds, not once per seed. The seeds of a device
+are vmapped, or, with `deterministic_batching`, run one after another
+(`map_seeds`), which makes every seed's numbers independent of the seeds
+beside it. Users who want `jax.vmap(train)` over their own batch axis can vmap
+`make_train(cfg).train_one`.
 
 Nothing here touches files or the clock; the only host round-trip is the
 optional `progress` callback (`jax.debug.callback`, unordered).
