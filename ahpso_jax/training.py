@@ -95,12 +95,6 @@ def _segments(env, cfg, n_iterations):
     return init, segment, n_iterations // interval, lambda state: state.ppo.params
 
 
-def deterministic_batching(cfg) -> bool:
-    """`cfg.deterministic_batching`, where null means: on for ahpso_ppo, where it costs nothing
-    measurable, off for ppo and ddpg, where it costs 15-50% (docs: README, "A seed is a seed")."""
-    return cfg.algo == "ahpso_ppo" if cfg.deterministic_batching is None else cfg.deterministic_batching
-
-
 def map_seeds(f: Callable, xs):
     """`jax.lax.map(f, xs)` over the leading (seed) axis, compiled the same way for any count.
 
@@ -156,7 +150,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     mesh = seed_mesh(cfg.num_seeds)
     num_seeds = cfg.num_seeds
     num_local = num_seeds if mesh is None else num_seeds // mesh.size  # seeds per device
-    if deterministic_batching(cfg):
+    if cfg.deterministic_batching:
         over_seeds = map_seeds
     elif num_local == 1:  # no batch axis at all: XLA's CPU code for size-1 batched matmuls is ~20% slower
         over_seeds = lambda f, xs: jax.tree.map(lambda y: y[None], f(jax.tree.map(lambda x: x[0], xs)))  # noqa: E731

@@ -8,7 +8,8 @@
 Trains, with the env's shipped defaults on the same seeds (0-15; each run one
 program, seeds vmapped and sharded):
 - PPO, AHPSO-PPO and DDPG (`MAIN`). AHPSO-PPO is the default hybrid: Table 1,
-  theta <- gbest, the critic update on. PPO and AHPSO-PPO share their network
+  theta <- gbest, the critic update on; its runs (and the ablations') set
+  `deterministic_batching=true`, so any one seed reruns alone to the same run. PPO and AHPSO-PPO share their network
   and PPO settings exactly; DDPG has its own (2x64 tanh actor as the paper's
   DDPG, 2x64 relu critic, `ddpg.*` defaults), and one DDPG iteration spans the
   env steps of one PPO iteration, so the PPO-iteration axis compares the same
@@ -68,12 +69,15 @@ from ahpso_jax.train import run  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 FIGURES = {"fig5": ("cartpole", (400, 475)), "fig6": ("inverted_pendulum", (400, 450))}
-MAIN = {"ppo": ["algo=ppo"], "ahpso_ppo": ["algo=ahpso_ppo"], "ddpg": ["algo=ddpg"]}
+# The AHPSO-PPO runs pin deterministic_batching=true (a seed's run is then the same at any seed or
+# device count: rerun one seed alone to look at it); PPO's and DDPG's keep the vmapped default.
+HYBRID = ["algo=ahpso_ppo", "deterministic_batching=true"]
+MAIN = {"ppo": ["algo=ppo"], "ahpso_ppo": HYBRID, "ddpg": ["algo=ddpg"]}
 SAME_STEPS = "ppo:same_steps"  # PPO with AHPSO-PPO's real env steps per seed as its budget
 ABLATIONS = {
-    "ahpso_ppo:pso": ["algo=ahpso_ppo", "swarm.method=pso"],
-    "ahpso_ppo:no_critic": ["algo=ahpso_ppo", "swarm.critic_update=false"],
-    "ahpso_ppo:verified": ["algo=ahpso_ppo", "swarm.accept=verified"],
+    "ahpso_ppo:pso": HYBRID + ["swarm.method=pso"],
+    "ahpso_ppo:no_critic": HYBRID + ["swarm.critic_update=false"],
+    "ahpso_ppo:verified": HYBRID + ["swarm.accept=verified"],
     SAME_STEPS: ["algo=ppo"],
 }
 NOMINAL = {"pole_mass_scale": 1.0, "pole_length_scale": 1.0, "obs_noise": 0.0, "action_noise": 0.0}

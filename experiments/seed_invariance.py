@@ -41,21 +41,27 @@ def worker(algos, seed_counts, out: Path) -> None:
 
     from ahpso_jax import config, training
 
-    def digests(algo, mode, num_seeds, seed=0):
-        cfg = config.load([f"algo={algo}", "env=cartpole", f"num_seeds={num_seeds}", f"seed={seed}", "progress=false",
+    def digests(algo, mode, num_seeds, seeds=None):
+        """Per seed, a hash of its metrics, params and final returns. `seeds`: run each of them
+        alone (num_seeds=1) through one compiled program."""
+        cfg = config.load([f"algo={algo}", "env=cartpole", f"num_seeds={num_seeds}", "progress=false",
                            f"deterministic_batching={mode}", "eval_episodes=2"] + TINY[algo])
         trainer = training.make_train(cfg)
-        state, metrics, final = jax.tree.map(np.asarray, jax.jit(trainer.train)(training.seed_keys(cfg)))
-        params = jax.tree.leaves(trainer.params_of(state))
+        train = jax.jit(trainer.train)
+        keys = training.seed_keys(cfg)
+        batches = [keys] if seeds is None else [jax.vmap(jax.random.PRNGKey)(np.arange(s, s + 1)) for s in seeds]
         out = []
-        for s in range(num_seeds):
-            h = hashlib.sha1()
-            for name in sorted(metrics):
-                h.update(np.ascontiguousarray(metrics[name][:, s]).tobytes())
-            for leaf in params:
-                h.update(np.ascontiguousarray(leaf[s]).tobytes())
-            h.update(np.ascontiguousarray(final[s]).tobytes())
-            out.append(h.hexdigest())
+        for batch in batches:
+            state, metrics, final = jax.tree.map(np.asarray, train(batch))
+            params = jax.tree.leaves(trainer.params_of(state))
+            for s in range(final.shape[0]):
+                h = hashlib.sha1()
+                for name in sorted(metrics):
+                    h.update(np.ascontiguousarray(metrics[name][:, s]).tobytes())
+                for leaf in params:
+                    h.update(np.ascontiguousarray(leaf[s]).tobytes())
+                h.update(np.ascontiguousarray(final[s]).tobytes())
+                out.append(h.hexdigest())
         return out
 
     result = {}
@@ -63,7 +69,7 @@ def worker(algos, seed_counts, out: Path) -> None:
         for mode in MODES:
             key = f"{algo}/{mode}"
             result[key] = {str(n): digests(algo, mode, n) for n in seed_counts if n > 1}
-            result[key]["solo"] = [digests(algo, mode, 1, seed=s)[0] for s in range(max(seed_counts))]
+            result[key]["solo"] = digests(algo, mode, 1, seeds=range(max(seed_counts)))
             print(f"  {key} done", flush=True)
     out.write_text(json.dumps({"devices": len(jax.devices()), "digests": result}))
 
