@@ -61,7 +61,7 @@ def test_each_seed_of_a_batch_is_its_solo_run(algo, seed_counts):
 
 
 def test_the_default_is_off():
-    """It costs 17-38% at 8 seeds (experiments/results/seed_invariance.md), so it is asked for."""
+    """It costs 19-38% at 8 seeds (experiments/results/seed_invariance.md), so it is asked for."""
     assert config.load(["algo=ahpso_ppo"]).deterministic_batching is False
     assert config.load(["algo=ppo", "deterministic_batching=true"]).deterministic_batching is True
 
