@@ -184,7 +184,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
             return (state, swarm_steps), metrics
 
         (state, _), metrics = jax.lax.scan(body, (state, jnp.float32(0)), jnp.arange(n_segments))
-        metrics = jax.tree.map(lambda x: jnp.moveaxis(flatten(x), 1, 0), metrics)  # [local seeds, iterations]
+        metrics = flatten(metrics)  # [iterations, local seeds]
         final = over_seeds(lambda a: finish(*a), (state, k_eval))
         return state, metrics, final
 
@@ -193,15 +193,15 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     else:  # one program per device over its seeds; the progress sums are added across devices
         report_sums = lambda x: jax.lax.psum(x, "seed")  # noqa: E731
         is_reporter = lambda: jax.lax.axis_index("seed") == 0  # noqa: E731
-        spec = jax.sharding.PartitionSpec("seed")
-        run_local = jax.shard_map(train_local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
+        spec, per_iteration = jax.sharding.PartitionSpec("seed"), jax.sharding.PartitionSpec(None, "seed")
+        run_local = jax.shard_map(train_local, mesh=mesh, in_specs=spec, out_specs=(spec, per_iteration, spec),
+                                  check_vma=False)
 
     def train(keys):
         traces.append(keys.shape)  # runs at trace time only
         if keys.shape[0] != num_seeds:
             raise ValueError(f"train got {keys.shape[0]} keys; this trainer was built for num_seeds={num_seeds}")
-        state, metrics, final = run_local(keys)
-        return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics), final  # metrics [I, S]
+        return run_local(keys)  # state [S, ...], metrics [I, S], final [S, E]
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)
