@@ -23,6 +23,7 @@ from ahpso_jax.swarm.ahpso import AHPSOConfig
 ALGOS = ("ahpso_ppo", "ppo", "ddpg")
 METHODS = ("ahpso", "pso")  # swarm.method
 ACCEPT_RULES = ("always", "verified")  # swarm.accept
+LOGGERS = ("none", "tensorboard")
 
 
 class ConfigError(ValueError):
@@ -117,6 +118,11 @@ class Config:
     max_episode_steps: Optional[int] = None  # None: the env's default (500)
     eval_episodes: int = 10  # deterministic episodes for summary.json's final_return
     run_dir: Optional[str] = None  # None: runs/<env>-<algo>-<time>-s<seed>-<4 hex>
+    # segments (PPO iterations, AHPSO-PPO cycles) per checkpoint; None: a tenth of the run
+    # (rounded up); 0: no checkpoints (the run is one call)
+    checkpoint_every: Optional[int] = None
+    keep_checkpoints: int = 2  # the newest this many are kept in <run_dir>/checkpoints/
+    logger: str = "none"  # none | tensorboard: event files in the run directory, written at each chunk
     progress: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
@@ -216,6 +222,10 @@ def validate(cfg) -> None:
     _require(cfg.num_seeds >= 1, f"num_seeds={cfg.num_seeds} must be >= 1")
     _require(cfg.seed >= 0, f"seed={cfg.seed} must be >= 0")
     _require(cfg.eval_episodes >= 1, f"eval_episodes={cfg.eval_episodes} must be >= 1")
+    _require(cfg.checkpoint_every is None or cfg.checkpoint_every >= 0,
+             f"checkpoint_every={cfg.checkpoint_every} must be >= 0 (0: no checkpoints; null: a tenth of the run)")
+    _require(cfg.keep_checkpoints >= 1, f"keep_checkpoints={cfg.keep_checkpoints} must be >= 1")
+    _require(cfg.logger in LOGGERS, f"logger={cfg.logger!r} is not a logger; valid: {', '.join(LOGGERS)}")
     _require(cfg.max_episode_steps is None or cfg.max_episode_steps >= 1,
              f"max_episode_steps={cfg.max_episode_steps} must be >= 1 (or null for the env's default)")
     p = cfg.ppo

@@ -7,9 +7,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
-from omegaconf import OmegaConf
 
-from ahpso_jax import config as config_lib
 from ahpso_jax import envs, networks
 from ahpso_jax.evaluation import make_evaluate
 from ahpso_jax import run_dir as run_dir_lib
@@ -17,8 +15,8 @@ from ahpso_jax.training import compiler_options, make_env, make_policy_actor, sh
 
 
 def _load(run_dir: Path):
-    cfg = config_lib.from_container(OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml")))
-    return cfg, run_dir_lib.load_params(run_dir / run_dir_lib.PARAMS_FILE)["actor"]
+    run_dir_lib.require_complete(run_dir)  # an incomplete run has no final params: say so, with the resume command
+    return run_dir_lib.load_config(run_dir), run_dir_lib.load_params(run_dir / run_dir_lib.PARAMS_FILE)["actor"]
 
 
 def evaluate_run(run_dir, episodes: int = 32, seed: int = 0, **env_options) -> np.ndarray:

@@ -40,14 +40,14 @@ class Progress:
         self._stop = threading.Event()
         self._watchdog = None
 
-    def begin(self, num_segments: int, unit: str = "it") -> None:
-        """Start the clock."""
+    def begin(self, num_segments: int, unit: str = "it", done: int = 0, elapsed: float = 0.0) -> None:
+        """Start the clock; a resumed run starts at segment `done`, `elapsed` seconds in."""
         self.num_iterations = num_segments
         self.times = np.full(num_segments, np.nan)
-        self.start = time.perf_counter()
-        self._last_report = (self.start, -1)
+        self.start = time.perf_counter() - elapsed
+        self._last_report = (time.perf_counter(), done - 1)
         if self.enabled:
-            self._bar = tqdm(total=num_segments, unit=unit, file=self._stream(), mininterval=1.0,
+            self._bar = tqdm(total=num_segments, initial=done, unit=unit, file=self._stream(), mininterval=1.0,
                              dynamic_ncols=True, desc="train")
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="progress-watchdog", daemon=True)

@@ -1,12 +1,15 @@
-"""What a run leaves behind, written all at once or not at all.
+"""The run directory: claimed before compiling, filled while training, marked complete last.
 
-Files go to a hidden staging folder beside the run directory, which is renamed
-into place only after every file is written. A run that fails leaves
-`<run_dir>.failed/` (with `error.txt`) instead, never a directory that looks
-complete.
+A run claims its directory before it compiles (an unwritable or taken
+`run_dir` fails there) and writes `INCOMPLETE` into it, saying what state it
+is in (running, interrupted, failed, with the command that resumes it). The
+marker is removed only after every file is written, so a directory without it
+is a complete run, and a directory with it never looks like one.
 
-- `config.yaml`: the fully resolved config;
-- `metrics.csv`: one row per (seed, iteration);
+- `config.yaml`: the fully resolved config (written first: `resume=` reads it);
+- `metrics.csv`: one row per (iteration, seed), appended chunk by chunk;
+- `checkpoints/`: orbax checkpoints of the whole training state (checkpoint.py);
+- `events.out.tfevents.*`: TensorBoard scalars (`logger=tensorboard`; live_log.py);
 - `summary.json`: totals and the final deterministic evaluation;
 - `learning_curve.png`: mean return against iteration, band across seeds;
 - `params.msgpack`: actor and critic parameters of every seed (leading seed
@@ -15,11 +18,10 @@ complete.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import os
-import shutil
+import socket
 import sys
 import time
 import warnings
@@ -34,6 +36,8 @@ from omegaconf import OmegaConf
 from ahpso_jax import config as config_lib
 
 PARAMS_FILE = "params.msgpack"
+MARKER = "INCOMPLETE"
+CONFIG_FILE = "config.yaml"
 
 
 def default_run_dir(cfg) -> Path:
@@ -47,53 +51,104 @@ def check_target(run_dir: Path) -> None:
         raise config_lib.ConfigError(f"run_dir={str(run_dir)!r} already exists and is not empty; choose another run_dir")
 
 
-class Staging:
-    """The staging folder (`path`) and, once complete, where the run landed (`final`)."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.final: Path | None = None
+def _running_text() -> str:
+    return f"running: pid {os.getpid()} on {socket.gethostname()} since {time.strftime('%Y-%m-%d %H:%M:%S')}\n"
 
 
-def _move_into_place(stage: Path, run_dir: Path) -> Path:
-    """Rename `stage` to `run_dir`, or to `run_dir-2`, `-3`, ... if another run took the name meanwhile.
-
-    `rename` onto an empty directory replaces it and onto a non-empty one fails, atomically,
-    so two runs finishing together cannot both land in one directory.
-    """
-    for n in range(1, 1000):
-        target = run_dir if n == 1 else run_dir.with_name(f"{run_dir.name}-{n}")
-        try:
-            os.rename(stage, target)
-            return target
-        except OSError:
-            if not target.exists():
-                raise
-    raise OSError(f"no free name next to {run_dir}")
-
-
-@contextlib.contextmanager
-def staged(run_dir: Path):
-    """Yield a `Staging`; on success its folder becomes `run_dir` (see `_move_into_place`), on error
-    `<run_dir>.failed`."""
-    run_dir = Path(run_dir)
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
-    stage = run_dir.parent / f".{run_dir.name}.incomplete-{os.getpid()}"
-    shutil.rmtree(stage, ignore_errors=True)
-    stage.mkdir()
-    staging = Staging(stage)
+def _try_claim(target: Path) -> bool:
+    """Create `target/INCOMPLETE` if `target` is empty or new; False if it holds anything else."""
+    target.mkdir(parents=True, exist_ok=True)
     try:
-        yield staging
-    except BaseException as err:
-        (stage / "error.txt").write_text(f"{type(err).__name__}: {err}\n")
-        failed = run_dir.parent / f"{run_dir.name}.failed"
-        shutil.rmtree(failed, ignore_errors=True)
-        stage.rename(failed)
-        raise
-    staging.final = _move_into_place(stage, run_dir)
-    if staging.final != run_dir:
-        print(f"warning: run_dir {str(run_dir)!r} was taken by another run while this one trained; "
-              f"this run's results are in {str(staging.final)!r}", file=sys.stderr)
+        fd = os.open(target / MARKER, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w") as f:
+        f.write(_running_text())
+    if sorted(p.name for p in target.iterdir()) != [MARKER]:  # a finished run was there: not ours
+        (target / MARKER).unlink()
+        return False
+    return True
+
+
+def claim(run_dir: Path, cfg) -> Path:
+    """Make `run_dir` this run's (or `run_dir-2`, `-3`, ... if another run took it since
+    `check_target`; one warning line), write `INCOMPLETE` and `config.yaml`, return the path.
+    Raises ConfigError, one line, if the directory cannot be written."""
+    run_dir = Path(run_dir)
+    try:
+        for n in range(1, 1000):
+            target = run_dir if n == 1 else run_dir.with_name(f"{run_dir.name}-{n}")
+            if _try_claim(target):
+                break
+        else:
+            raise config_lib.ConfigError(f"run_dir={str(run_dir)!r}: no free name beside it")
+        write_config(target / CONFIG_FILE, cfg)
+    except OSError as err:
+        raise config_lib.ConfigError(f"run_dir={str(run_dir)!r} cannot be written: {err.strerror or err}") from None
+    if target != run_dir:
+        print(f"warning: run_dir {str(run_dir)!r} was taken by another run; this run goes to {str(target)!r}",
+              file=sys.stderr)
+    return target
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def load_config(run_dir: Path):
+    return config_lib.from_container(OmegaConf.to_container(OmegaConf.load(Path(run_dir) / CONFIG_FILE)))
+
+
+def reclaim(run_dir: Path):
+    """Take over an incomplete run for `resume=`: returns its config. ConfigError (one line) if
+    there is nothing to resume: no such run, a complete run, or one whose process still runs."""
+    run_dir = Path(run_dir)
+    marker = run_dir / MARKER
+    if not (run_dir / CONFIG_FILE).is_file():
+        raise config_lib.ConfigError(f"resume={str(run_dir)!r} is not a run directory (no {CONFIG_FILE})")
+    if not marker.is_file():
+        raise config_lib.ConfigError(f"resume={str(run_dir)!r} is a complete run; there is nothing to resume")
+    status = marker.read_text().strip()
+    words = status.split()
+    if status.startswith("running:") and len(words) > 4 and words[4] == socket.gethostname() and words[2].isdigit() \
+            and int(words[2]) != os.getpid() and _pid_alive(int(words[2])):
+        raise config_lib.ConfigError(f"resume={str(run_dir)!r} is still running (pid {words[2]}); stop it first")
+    try:
+        cfg = load_config(run_dir)
+    except Exception as err:  # noqa: BLE001: any unreadable config is bad input here
+        raise config_lib.ConfigError(f"resume={str(run_dir)!r}: {CONFIG_FILE} is unreadable: "
+                                     f"{str(err).splitlines()[0]}") from None
+    marker.write_text(_running_text())
+    return cfg
+
+
+def resume_command(run_dir: Path) -> str:
+    return f"python -m ahpso_jax.train resume={run_dir}"
+
+
+def mark(run_dir: Path, status: str) -> None:
+    """Say in `INCOMPLETE` why the run stopped (and how to resume it)."""
+    (Path(run_dir) / MARKER).write_text(status.rstrip() + "\n")
+
+
+def mark_complete(run_dir: Path) -> None:
+    (Path(run_dir) / MARKER).unlink()
+
+
+def require_complete(run_dir: Path) -> None:
+    """ValueError (one line) unless `run_dir` holds a complete run."""
+    run_dir = Path(run_dir)
+    if (run_dir / MARKER).is_file():
+        status = (run_dir / MARKER).read_text().strip().splitlines()[0]
+        raise ValueError(f"{run_dir} is not a complete run ({status}); resume it with: {resume_command(run_dir)}")
+    if not (run_dir / PARAMS_FILE).is_file():
+        raise ValueError(f"{run_dir} is not a run directory (no {PARAMS_FILE})")
 
 
 # env_steps = env_steps_ppo + env_steps_swarm: real steps (the swarm's episodes up to their ends);
@@ -108,28 +163,35 @@ def _cell(value) -> str:
     return str(int(value))
 
 
-def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], shared: dict) -> None:
-    """One row per (seed, iteration). `metrics[name]` is `[iterations, seeds]`; `shared[name]`
-    is `[iterations, seeds]` or `[iterations]` (the same for every seed), cumulative. Empty cell:
-    no value (no episode ended in that iteration, or a swarm column on an iteration that had no
-    swarm phase)."""
+def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], shared: dict, first: int = 0,
+                      last: int | None = None) -> None:
+    """Rows for iterations [first, last) (default: all), one per (iteration, seed), appended to
+    `path` (written anew with its header when `first` is 0). `metrics[name]` is
+    `[iterations, seeds]`; `shared[name]` is `[iterations, seeds]` or `[iterations]` (the same
+    for every seed), cumulative. Empty cell: no value (no episode ended in that iteration, or a
+    swarm column on an iteration that had no swarm phase)."""
+    n_iter = len(shared["env_steps"])
+    last = n_iter if last is None else last
     shared = {k: np.broadcast_to(np.asarray(v).reshape(len(v), -1), (len(v), len(seeds))) for k, v in shared.items()}
     known = [c for c in METRIC_COLUMNS if c in metrics]  # DDPG has no PPO losses
     extra = sorted(k for k in metrics if k not in METRIC_COLUMNS)
     columns = ["seed", "iteration", *SHARED_COLUMNS, *known, *extra]
-    n_iter = len(shared["env_steps"])
-    with open(path, "w", newline="") as f:
+    with open(path, "w" if first == 0 else "a", newline="") as f:
         w = csv.writer(f)
-        w.writerow(columns)
-        for s, seed in enumerate(seeds):
-            for i in range(n_iter):
+        if first == 0:
+            w.writerow(columns)
+        for i in range(first, last):
+            for s, seed in enumerate(seeds):
                 row = {"seed": seed, "iteration": i, **{k: v[i, s] for k, v in shared.items()},
                        **{k: np.asarray(v)[i, s] for k, v in metrics.items()}}
                 w.writerow([_cell(row[c]) for c in columns])
+        f.flush()
 
 
 def write_summary(path: Path, summary: dict) -> None:
-    path.write_text(json.dumps(summary, indent=2) + "\n")
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def write_config(path: Path, cfg) -> None:

@@ -1,11 +1,21 @@
-"""`python -m ahpso_jax.train key=value ...`: config -> one compiled program -> run directory.
+"""`python -m ahpso_jax.train key=value ...`: config -> compiled chunks -> run directory.
+
+`python -m ahpso_jax.train resume=RUN_DIR [progress=false] [logger=...]`
+continues an incomplete run (killed, interrupted, failed) from its newest
+usable checkpoint, with the config saved in RUN_DIR; the result is the one an
+uninterrupted run would have written.
 
 Exit status 0 on success, 2 on bad input (one line on stderr naming the key
-and what is valid), 1 if training itself fails.
+and what is valid), 1 if training itself fails (a NaN, an error), 130 when
+stopped by Ctrl-C (the run directory is marked incomplete; the resume command
+is printed).
 """
 
 from __future__ import annotations
 
+import contextlib
+import shutil
+import signal
 import sys
 import time
 from pathlib import Path
@@ -15,67 +25,199 @@ from ahpso_jax import host_devices
 host_devices.split_cpu()  # before JAX creates its CPU backend: one device per core for sharded seeds
 
 import jax  # noqa: E402
-import numpy as np
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
 
-from ahpso_jax import config as config_lib
-from ahpso_jax import run_dir as run_dir_lib
-from ahpso_jax.progress import Progress
-from ahpso_jax.training import compiler_options, make_train, seed_keys
+from ahpso_jax import checkpoint as checkpoint_lib  # noqa: E402
+from ahpso_jax import config as config_lib  # noqa: E402
+from ahpso_jax import run_dir as run_dir_lib  # noqa: E402
+from ahpso_jax.history import History  # noqa: E402
+from ahpso_jax.progress import Progress  # noqa: E402
+from ahpso_jax.training import compiler_options, make_train, seed_keys  # noqa: E402
+
+# metrics whose NaN or inf stops a run (DDPG's losses are NaN by design during its warm-up;
+# its parameters are checked instead)
+CHECKED_METRICS = ("policy_loss", "value_loss", "return_mean")
 
 
-def run(cfg, run_dir: Path | None = None) -> dict:
-    """Train as `cfg` says, write the run directory, return the summary dict."""
-    run_dir = Path(run_dir or cfg.run_dir or run_dir_lib.default_run_dir(cfg))
-    run_dir_lib.check_target(run_dir)
+class Interrupted(Exception):
+    """Ctrl-C: the run stopped after a chunk; its directory is marked incomplete."""
+
+
+class NonFinite(RuntimeError):
+    """A NaN or inf in the params, losses or returns."""
+
+
+@contextlib.contextmanager
+def _stop_requests():
+    """While training: the first Ctrl-C asks to stop after the current chunk (a one-element list
+    becomes truthy), the second stops at once."""
+    requested = []
+
+    def handler(signum, frame):
+        if requested:
+            raise KeyboardInterrupt
+        requested.append(signum)
+        print("\nstopping after this chunk (Ctrl-C again to stop now, without saving it)", file=sys.stderr)
+
+    try:
+        previous = signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread (e.g. a notebook's worker): no handler
+        yield requested
+        return
+    try:
+        yield requested
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def run(cfg, run_dir: Path | None = None, resume: bool = False) -> dict:
+    """Train as `cfg` says into `run_dir` (claimed here, or, with `resume`, an incomplete run of
+    `cfg` continued from its newest usable checkpoint); return the summary dict.
+
+    Raises `config.ConfigError` before compiling if the run directory cannot be used,
+    `Interrupted` after Ctrl-C, `NonFinite` on a NaN or inf (the last good checkpoint stays).
+    """
     t_start = time.perf_counter()
+    if resume:
+        run_dir = Path(run_dir)
+    else:
+        run_dir = Path(run_dir or cfg.run_dir or run_dir_lib.default_run_dir(cfg))
+        run_dir_lib.check_target(run_dir)
+        run_dir = run_dir_lib.claim(run_dir, cfg)
+    try:
+        summary = _train(cfg, run_dir, resume, t_start)
+    except Interrupted as err:
+        run_dir_lib.mark(run_dir, f"interrupted: {err}\nresume: {run_dir_lib.resume_command(run_dir)}")
+        err.run_dir = run_dir
+        raise
+    except BaseException as err:
+        (run_dir / "error.txt").write_text(f"{type(err).__name__}: {err}\n")
+        run_dir_lib.mark(run_dir, f"failed: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}\n"
+                                  f"resume: {run_dir_lib.resume_command(run_dir)}")
+        raise
+    run_dir_lib.mark_complete(run_dir)
+    summary["run_dir"] = str(run_dir)
+    return summary
 
+
+def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
     progress = Progress(enabled=cfg.progress)
     trainer = make_train(cfg, progress=progress)
     keys = seed_keys(cfg)
+    seeds = list(range(cfg.seed, cfg.seed + cfg.num_seeds))
+    n_segments, chunk = trainer.num_segments, trainer.segments_per_chunk
 
     t0 = time.perf_counter()
-    compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
+    options = compiler_options()
+    carry = jax.jit(trainer.init).lower(keys).compile(options)(keys)
+    # the carry is donated: each chunk's state is written over the last one's
+    run_chunk = jax.jit(trainer.run_chunk, donate_argnums=0).lower(carry, jnp.int32(0)).compile(options)
+    finish = jax.jit(trainer.finish).lower(carry, keys).compile(options)
     compile_time = time.perf_counter() - t0
 
-    progress.begin(trainer.num_segments, unit="cycle" if cfg.algo == "ahpso_ppo" else "it")
-    t0 = time.perf_counter()
+    history = History(trainer.num_iterations, n_segments, cfg.num_seeds, trainer.steps_per_iteration)
+    checkpoints = None
+    if chunk < n_segments:  # checkpoint_every=0, or one chunk for the whole run: nothing to resume from
+        checkpoints = checkpoint_lib.Checkpoints(run_dir / "checkpoints", cfg.keep_checkpoints,
+                                                 checkpoint_lib.fingerprint(cfg))
+    leaves, treedef = jax.tree.flatten(carry)
+    if resume and checkpoints is not None:
+        restored = checkpoints.restore_latest([np.asarray(x) for x in leaves])
+        if restored is not None:
+            segments_done, saved, history_state = restored
+            carry = jax.tree.unflatten(treedef, [jax.device_put(x, leaf.sharding) for x, leaf in zip(saved, leaves)])
+            history.load(history_state, segments_done)
+            print(f"resuming {run_dir} at segment {segments_done} of {n_segments}", file=sys.stderr)
+    metrics_csv = run_dir / "metrics.csv"
+    if history.iterations_done:  # the checkpoint's rows, and none written after it (the first chunk writes anew)
+        metrics, shared = history.columns()
+        run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared)
+    log = None
+    if cfg.logger == "tensorboard":
+        from ahpso_jax.live_log import TensorBoardLog
+
+        log = TensorBoardLog(run_dir, history.iterations_done)
+
+    progress.begin(n_segments, unit="cycle" if cfg.algo == "ahpso_ppo" else "it", done=history.segments_done,
+                   elapsed=history.elapsed())
+    t_resumed, elapsed_before = time.perf_counter(), history.elapsed()
     try:
-        state, metrics, final_returns = jax.block_until_ready(compiled(keys))
+        with _stop_requests() as stop:
+            while history.segments_done < n_segments:
+                t_chunk = time.perf_counter()
+                carry, chunk_metrics = run_chunk(carry, jnp.int32(history.segments_done))
+                chunk_metrics = jax.device_get(chunk_metrics)  # waits for the chunk
+                segments = min(chunk, n_segments - history.segments_done)
+                history.record_times(progress.times)
+                history.segment_times[history.segments_done + segments - 1] = \
+                    elapsed_before + time.perf_counter() - t_resumed
+                first, last = history.add(chunk_metrics, segments)
+                metrics, shared = history.columns()
+                run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, first, last)
+                if log is not None:
+                    steps = float(np.sum(shared["env_steps"][last - 1] - (shared["env_steps"][first - 1] if first else 0)))
+                    log.write(metrics, shared, first, last, steps / max(time.perf_counter() - t_chunk, 1e-9))
+                _check_finite(history, first, last, trainer.params_of(carry.state), run_dir)
+                if checkpoints is not None:
+                    checkpoints.save(history.segments_done, [np.array(x) for x in jax.tree.leaves(carry)],
+                                     history.state())
+                if stop and history.segments_done < n_segments:
+                    raise Interrupted(f"Ctrl-C after segment {history.segments_done} of {n_segments}")
+        final_returns = np.asarray(finish(carry, keys))
     finally:
         progress.end()  # stops the watchdog thread too
-    train_time = time.perf_counter() - t0
+        if log is not None:
+            log.close()
+        if checkpoints is not None:
+            checkpoints.close()
+    train_time = elapsed_before + time.perf_counter() - t_resumed
 
-    metrics = jax.tree.map(np.asarray, metrics)
-    final_returns = np.asarray(final_returns)
-    seeds = list(range(cfg.seed, cfg.seed + cfg.num_seeds))
-    n = trainer.num_iterations
-    steps_ppo = np.broadcast_to((np.arange(n)[:, None] + 1) * trainer.steps_per_iteration, (n, cfg.num_seeds))
-    no_swarm = np.zeros((n, cfg.num_seeds), np.int64)
-    # the swarm's steps differ by seed: episodes end when they end
-    steps_swarm = np.cumsum(metrics.pop("env_steps_swarm_phase", no_swarm), axis=0, dtype=np.int64)
-    simulated_swarm = np.cumsum(metrics.pop("env_steps_swarm_simulated_phase", no_swarm), axis=0, dtype=np.int64)
-    per_segment = n // trainer.num_segments
-    segment_times = progress.wall_times()
-    wall = np.interp((np.arange(n) + 1) / per_segment - 1, np.arange(-1, trainer.num_segments),
-                     np.concatenate([[0.0], segment_times]))  # linear within a segment
-    shared = {"env_steps": steps_ppo + steps_swarm, "env_steps_ppo": steps_ppo, "env_steps_swarm": steps_swarm,
-              "env_steps_swarm_simulated": simulated_swarm, "wall_time_s": wall}
-    total_ppo, total_swarm = int(steps_ppo[-1].sum()), int(steps_swarm[-1].sum())
-    total_simulated = total_ppo + int(simulated_swarm[-1].sum())
+    metrics, shared = history.columns()
+    summary = _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time, train_time)
+    run_dir_lib.plot_learning_curve(run_dir / "learning_curve.png", metrics["return_mean"], shared,
+                                    title=f"{cfg.algo} on {cfg.env}")
+    run_dir_lib.save_params(run_dir / run_dir_lib.PARAMS_FILE, trainer.params_of(carry.state))
+    summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
+    run_dir_lib.write_summary(run_dir / "summary.json", summary)
+    if checkpoints is not None:  # a complete run's result is its files; its checkpoints (DDPG: its buffers) go
+        shutil.rmtree(run_dir / "checkpoints")
+    return summary
+
+
+def _check_finite(history: History, first: int, last: int, params, run_dir: Path) -> None:
+    """Stop on the first NaN or inf in this chunk's losses or returns, or in the params after it."""
+    folder = run_dir / "checkpoints"
+    saved = sorted(int(p.name) for p in folder.iterdir() if p.name.isdigit()) if folder.is_dir() else []
+    kept = (f"; the last good checkpoint is {folder / str(saved[-1])}" if saved
+            else "; no checkpoint had been written")
+    bad = history.first_non_finite(first, last, CHECKED_METRICS)
+    if bad is not None:
+        name, i, s = bad
+        raise NonFinite(f"non-finite {name} at iteration {i} (seed index {s}){kept}")
+    finite = [bool(np.isfinite(np.asarray(x)).all()) for x in jax.tree.leaves(params)]
+    if not all(finite):
+        raise NonFinite(f"non-finite parameters after iterations {first}-{last - 1}{kept}")
+
+
+def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time, train_time) -> dict:
+    total_ppo, total_swarm = int(shared["env_steps_ppo"][-1].sum()), int(shared["env_steps_swarm"][-1].sum())
+    total_simulated = total_ppo + int(shared["env_steps_swarm_simulated"][-1].sum())
     summary = {
         "env": cfg.env,
         "algo": cfg.algo,
         "num_seeds": cfg.num_seeds,
-        "seeds": seeds,
+        "seeds": list(range(cfg.seed, cfg.seed + cfg.num_seeds)),
         "final_return": [float(r) for r in final_returns.mean(axis=1)],
         "final_return_mean": float(final_returns.mean()),
         "eval_episodes": cfg.eval_episodes,
-        "iterations": n,
+        "iterations": trainer.num_iterations,
         # real env steps (what an environment would have served), all seeds together
         "env_steps_total": total_ppo + total_swarm,
         "env_steps_ppo_total": total_ppo,
         "env_steps_swarm_total": total_swarm,
-        "env_steps_per_seed": [int(x) for x in (steps_ppo + steps_swarm)[-1]],
+        "env_steps_per_seed": [int(x) for x in shared["env_steps"][-1]],
         # what was computed: the swarm's episodes run in whole chunks (evaluation.py)
         "env_steps_simulated_total": total_simulated,
         "compile_time_s": round(compile_time, 3),
@@ -84,6 +226,7 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         "env_steps_simulated_per_s": round(total_simulated / train_time, 1),
         "wall_time_s": None,
         "traces": len(trainer.traces),
+        "segments_per_chunk": trainer.segments_per_chunk,
         "jax_version": jax.__version__,
         "device": str(jax.devices()[0].platform),
     }
@@ -97,17 +240,30 @@ def run(cfg, run_dir: Path | None = None) -> dict:
         verified = metrics["swarm_verified_gain"][on_phase]
         if np.isfinite(verified).all():  # swarm.accept=verified: how much of the phases' gain survived
             summary["swarm_verified_gain_mean"] = float(verified.mean())
-    with run_dir_lib.staged(run_dir) as staging:
-        stage = staging.path
-        run_dir_lib.write_config(stage / "config.yaml", cfg)
-        run_dir_lib.write_metrics_csv(stage / "metrics.csv", metrics, seeds, shared)
-        run_dir_lib.plot_learning_curve(stage / "learning_curve.png", metrics["return_mean"], shared,
-                                        title=f"{cfg.algo} on {cfg.env}")
-        run_dir_lib.save_params(stage / run_dir_lib.PARAMS_FILE, trainer.params_of(state))
-        summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
-        run_dir_lib.write_summary(stage / "summary.json", summary)
-    summary["run_dir"] = str(staging.final)
     return summary
+
+
+def _parse(argv: list[str]):
+    """(cfg, run_dir, resume) from the command line; ConfigError (one line) on bad input."""
+    resume = [a.split("=", 1)[1] for a in argv if a.startswith("resume=")]
+    if not resume:
+        cfg = config_lib.load(argv)
+        run_dir = Path(cfg.run_dir) if cfg.run_dir else run_dir_lib.default_run_dir(cfg)
+        run_dir_lib.check_target(run_dir)
+        return cfg, run_dir, False
+    if len(resume) > 1 or not resume[0]:
+        raise config_lib.ConfigError("resume= takes one run directory, e.g. resume=runs/my-run")
+    others = [a for a in argv if not a.startswith("resume=")]
+    config_lib.load(others)  # unknown keys and bad values fail as for a new run
+    changing = [a.split("=", 1)[0] for a in others if a.split("=", 1)[0] not in checkpoint_lib.RESUMABLE_KEYS]
+    if changing:
+        raise config_lib.ConfigError(
+            f"resume= continues a run with its saved config; {', '.join(changing)} cannot be changed "
+            f"(only {', '.join(checkpoint_lib.RESUMABLE_KEYS)} can)")
+    run_dir = Path(resume[0])
+    cfg = OmegaConf.merge(run_dir_lib.reclaim(run_dir), OmegaConf.from_dotlist(others))
+    OmegaConf.set_readonly(cfg, True)
+    return cfg, run_dir, True
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,13 +272,21 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__.strip() + "\n\nKeys (defaults):\n" + config_lib.describe())
         return 0
     try:
-        cfg = config_lib.load(argv)
-        run_dir = Path(cfg.run_dir) if cfg.run_dir else run_dir_lib.default_run_dir(cfg)
-        run_dir_lib.check_target(run_dir)
+        cfg, run_dir, resume = _parse(argv)
+        summary = run(cfg, run_dir, resume=resume)
     except config_lib.ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    summary = run(cfg, run_dir)
+    except checkpoint_lib.CheckpointError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except Interrupted as err:
+        print(f"interrupted: {err}; {err.run_dir} is marked incomplete. Resume with:\n"
+              f"  {run_dir_lib.resume_command(err.run_dir)}", file=sys.stderr)
+        return 130
+    except NonFinite as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     returns = ", ".join(f"{r:.1f}" for r in summary["final_return"])
     print(f"{cfg.algo} on {cfg.env}: final return {returns} | {summary['env_steps_total']:,} env steps | "
           f"compile {summary['compile_time_s']:.1f} s, train {summary['train_time_s']:.1f} s | {summary['run_dir']}")

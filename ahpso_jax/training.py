@@ -3,7 +3,9 @@
 `train` takes one PRNG key per seed (a leading seed axis, sharded over the
 devices by `seed_keys`) and returns the final learner state, the stacked
 per-iteration metrics `[iterations, seeds]` and the final deterministic
-evaluation `[seeds, eval_episodes]`. Each device runs its share of the seeds
+evaluation `[seeds, eval_episodes]`. The CLI runs the same thing in chunks of
+`checkpoint_every` segments (`init`, `run_chunk`, `finish`: one compiled chunk
+program called once per chunk) so that it can checkpoint between them. Each device runs its share of the seeds
 (`shard_map`); inside, one `lax.scan` runs the segments, and each segment runs
 for all of the device's seeds *inside* the scan body, so the progress callback
 fires once per segment for all seeds, not once per seed. The seeds of a device
@@ -31,16 +33,29 @@ from ahpso_jax.evaluation import make_evaluate
 PROGRESS_REPORTS = 256
 
 
+class Carry(NamedTuple):
+    """What one chunk hands the next: the learner state and each seed's swarm env steps so far
+    (a float display count for the progress bar), both with a leading seed axis."""
+
+    state: object
+    swarm_steps: jax.Array
+
+
 class Trainer(NamedTuple):
-    train: Callable  # keys [S] -> (state, metrics [I, S], final_returns [S, E])
+    train: Callable  # keys [S] -> (state, metrics [I, S], final_returns [S, E]): the whole run
     train_one: Callable  # key -> (state, metrics [I], final_returns [E])
+    # the same run in chunks of `segments_per_chunk` segments, for checkpoints (train.py):
+    init: Callable  # keys [S] -> Carry
+    run_chunk: Callable  # (Carry, first segment: int32 scalar) -> (Carry, metrics [segments_per_chunk * per_segment, S])
+    finish: Callable  # (Carry, keys [S]) -> final_returns [S, E]
     env: envs.Env
     actor: networks.Actor
     num_iterations: int
     steps_per_iteration: int
     num_segments: int  # outer-scan steps: iterations (ppo) or cycles (ahpso_ppo)
+    segments_per_chunk: int
     params_of: Callable  # state -> {"actor": ..., "critic": ...}
-    traces: list  # one entry appended each time `train` is traced (compile-once check)
+    traces: list  # one entry appended each time `train` or `run_chunk` is traced (compile-once check)
 
 
 def sizes(cfg) -> tuple[int, int]:
@@ -120,20 +135,36 @@ def map_seeds(f: Callable, xs):
     return jax.tree.map(lambda o: o[:n], out)
 
 
+def segments_per_chunk(cfg, num_segments: int) -> int:
+    """Segments per compiled call (and per checkpoint): `checkpoint_every`; when that is None,
+    a tenth of the run, rounded up; the whole run when it is 0 (no checkpoints)."""
+    n = cfg.checkpoint_every
+    if n is None:
+        n = -(-num_segments // 10)
+    return num_segments if n == 0 or n >= num_segments else n
+
+
 def make_train(cfg, progress: Callable | None = None) -> Trainer:
-    """Build the pure training function for `cfg`.
+    """Build the pure training functions for `cfg`.
 
     `progress(segment, return_mean, env_steps)` is called from the host after
     every `max(1, segments // 256)`-th segment (a PPO iteration, or an AHPSO-PPO
     cycle) and the last, if given: `return_mean` is the mean over seeds (NaN
     while no episode has ended), `env_steps` the real env steps so far (PPO's
     and the swarm's) of all seeds together.
+
+    `train` is the run as one program. `init`, `run_chunk` (called with first
+    segment 0, N, 2N, ...) and `finish` are the same run cut into chunks of N =
+    `segments_per_chunk(cfg, ...)` segments, the last chunk padded with skipped
+    segments (their metrics are zeros): one compiled chunk program serves every
+    chunk, and a run resumed from a checkpoint runs the very same calls.
     """
     env = make_env(cfg)
     actor = make_policy_actor(env, cfg)
     n_iterations, steps_per_iteration = sizes(cfg)
     init, segment, n_segments, params_of = _segments(env, cfg, n_iterations)
     per_segment = n_iterations // n_segments
+    chunk_segments = segments_per_chunk(cfg, n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
     # A host callback costs ~0.1 ms on this CPU: report at most ~256 times a run.
     # (`i` is the scan index, not batched over seeds, so this cond runs one branch.)
@@ -142,8 +173,8 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     def finish(state, key):
         return evaluate(params_of(state)["actor"], key, cfg.eval_episodes).returns
 
-    def flatten(metrics):  # [segments, per_segment, ...] -> [iterations, ...]
-        return jax.tree.map(lambda x: x.reshape((n_iterations,) + x.shape[2:]), metrics)
+    def flatten(metrics):  # [segments, per_segment, ...] -> [segments * per_segment, ...]
+        return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), metrics)
 
     traces = []
 
@@ -157,58 +188,102 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     else:
         over_seeds = lambda f, xs: jax.vmap(f)(xs)  # noqa: E731
 
-    def train_local(keys):
-        """`train` on one device's seeds [num_local]: `over_seeds` runs each segment for all of
-        them, vmapped (fast) or one after another (`map_seeds`: a seed's numbers are then its
-        own, whatever runs beside it). The progress report is reduced across devices."""
-        split = jax.vmap(jax.random.split)(keys)  # elementwise threefry: batch-size independent
-        k_init, k_eval = split[:, 0], split[:, 1]
-        state = over_seeds(init, k_init)
+    # Each *_local function runs on one device's seeds [num_local]: `over_seeds` runs each
+    # segment for all of them, vmapped (fast) or one after another (`map_seeds`: a seed's
+    # numbers are then its own, whatever runs beside it).
+    def split_keys(keys):  # elementwise threefry: batch-size independent
+        split = jax.vmap(jax.random.split)(keys)
+        return split[:, 0], split[:, 1]
 
-        def body(carry, i):
-            state, swarm_steps = carry
+    def init_local(keys):
+        return Carry(over_seeds(init, split_keys(keys)[0]), jnp.zeros(keys.shape[0], jnp.float32))
+
+    def chunk_local(carry, first, length):
+        """`length` segments from segment `first`; segments past the run's end are skipped."""
+
+        def step(state):
             state, metrics = over_seeds(segment, state)  # [local seeds, per_segment]
-            metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, local seeds]
-            if "env_steps_swarm_phase" in metrics:  # float: a display count, summed over seeds
-                swarm_steps = swarm_steps + metrics["env_steps_swarm_phase"].sum().astype(jnp.float32)
+            return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, local seeds]
+
+        padded = length * (n_segments // length) != n_segments  # the last chunk runs past the end
+
+        def body(carry, j):
+            i = first + j
+            state, swarm_steps = carry
+            if padded:
+                skipped = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(step, state)[1])
+                state, metrics = jax.lax.cond(i < n_segments, step, lambda s: (s, skipped), state)
+            else:
+                state, metrics = step(state)
+            if "env_steps_swarm_phase" in metrics:  # float: a display count
+                swarm_steps = swarm_steps + metrics["env_steps_swarm_phase"].sum(0).astype(jnp.float32)
             if progress is not None:
-                report = ((i + 1) % progress_every == 0) | (i == n_segments - 1)
+                report = (((i + 1) % progress_every == 0) | (i == n_segments - 1)) & (i < n_segments)
                 returns = metrics["return_mean"][-1]
                 finite = jnp.isfinite(returns)
                 sums = jnp.stack([jnp.where(finite, returns, 0.0).sum(), finite.sum().astype(jnp.float32),
-                                  swarm_steps])
+                                  swarm_steps.sum()])
                 sums = report_sums(sums)
                 steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_seeds) + sums[2]
                 jax.lax.cond(report & is_reporter(), lambda: jax.debug.callback(
                     progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
-            return (state, swarm_steps), metrics
+            return Carry(state, swarm_steps), metrics
 
-        (state, _), metrics = jax.lax.scan(body, (state, jnp.float32(0)), jnp.arange(n_segments))
-        metrics = flatten(metrics)  # [iterations, local seeds]
-        final = over_seeds(lambda a: finish(*a), (state, k_eval))
-        return state, metrics, final
+        carry, metrics = jax.lax.scan(body, carry, jnp.arange(length))
+        return carry, flatten(metrics)  # [length * per_segment, local seeds]
+
+    def finish_local(carry, keys):
+        return over_seeds(lambda a: finish(*a), (carry.state, split_keys(keys)[1]))
+
+    def train_local(keys):
+        carry, metrics = chunk_local(init_local(keys), jnp.int32(0), n_segments)
+        return carry.state, metrics, finish_local(carry, keys)
+
+    def chunk_of_length(length):
+        return lambda carry, first: chunk_local(carry, first, length)
 
     if mesh is None:
-        report_sums, is_reporter, run_local = (lambda x: x), (lambda: True), train_local
+        report_sums, is_reporter = (lambda x: x), (lambda: True)
+        init_seeds, chunk_seeds, finish_seeds, train_seeds = (init_local, chunk_of_length(chunk_segments),
+                                                              finish_local, train_local)
     else:  # one program per device over its seeds; the progress sums are added across devices
         report_sums = lambda x: jax.lax.psum(x, "seed")  # noqa: E731
         is_reporter = lambda: jax.lax.axis_index("seed") == 0  # noqa: E731
-        spec, per_iteration = jax.sharding.PartitionSpec("seed"), jax.sharding.PartitionSpec(None, "seed")
-        run_local = jax.shard_map(train_local, mesh=mesh, in_specs=spec, out_specs=(spec, per_iteration, spec),
-                                  check_vma=False)
+        seed, per_iteration, scalar = jax.sharding.PartitionSpec("seed"), jax.sharding.PartitionSpec(None, "seed"), \
+            jax.sharding.PartitionSpec()
+
+        def on_mesh(f, in_specs, out_specs):
+            return jax.shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
+
+        init_seeds = on_mesh(init_local, seed, seed)
+        chunk_seeds = on_mesh(chunk_of_length(chunk_segments), (seed, scalar), (seed, per_iteration))
+        finish_seeds = on_mesh(finish_local, (seed, seed), seed)
+        train_seeds = on_mesh(train_local, seed, (seed, per_iteration, seed))
+
+    def check(keys):
+        if keys.shape[0] != num_seeds:
+            raise ValueError(f"got {keys.shape[0]} keys; this trainer was built for num_seeds={num_seeds}")
 
     def train(keys):
         traces.append(keys.shape)  # runs at trace time only
-        if keys.shape[0] != num_seeds:
-            raise ValueError(f"train got {keys.shape[0]} keys; this trainer was built for num_seeds={num_seeds}")
-        return run_local(keys)  # state [S, ...], metrics [I, S], final [S, E]
+        check(keys)
+        return train_seeds(keys)  # state [S, ...], metrics [I, S], final [S, E]
+
+    def init_carry(keys):
+        check(keys)
+        return init_seeds(keys)
+
+    def run_chunk(carry, first):
+        traces.append("chunk")
+        return chunk_seeds(carry, jnp.asarray(first, jnp.int32))
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)
         state, metrics = jax.lax.scan(lambda s, _: segment(s), init(k_init), None, n_segments)
         return state, flatten(metrics), finish(state, k_eval)
 
-    return Trainer(train, train_one, env, actor, n_iterations, steps_per_iteration, n_segments, params_of, traces)
+    return Trainer(train, train_one, init_carry, run_chunk, finish_seeds, env, actor, n_iterations,
+                   steps_per_iteration, n_segments, chunk_segments, params_of, traces)
 
 
 def compiler_options() -> dict:

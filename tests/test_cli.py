@@ -30,13 +30,13 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     for col in ("seed", "iteration", "env_steps", "wall_time_s", "return_mean", "policy_loss", "value_loss",
                 "entropy", "approx_kl", "clip_frac"):
         assert col in rows[0], col
-    assert [r["seed"] for r in rows] == ["0"] * 4 + ["1"] * 4
-    assert [int(r["env_steps"]) for r in rows[:4]] == [512, 1024, 1536, 2048]
-    times = [float(r["wall_time_s"]) for r in rows[:4]]
+    assert [r["seed"] for r in rows] == ["0", "1"] * 4  # iteration by iteration: the file grows as it trains
+    assert [int(r["env_steps"]) for r in rows[::2]] == [512, 1024, 1536, 2048]
+    times = [float(r["wall_time_s"]) for r in rows[::2]]
     assert times == sorted(times) and times[-1] > 0
     assert (run / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
     assert "train:" in result.stderr  # the progress bar
-    assert not list(tmp_path.glob(".*incomplete*"))
+    assert not list(tmp_path.glob(".*incomplete*")) and not (run / "INCOMPLETE").exists()
 
     policy = ahpso_jax.load_policy(run)
     action = policy(np.zeros(4))
@@ -142,7 +142,8 @@ def test_purejaxrl_preset_is_its_network_loss_and_budget():
 
 
 def test_parallel_launches_get_their_own_run_dirs(tmp_path):
-    """Two runs started together: default names differ; two runs given the same run_dir both land, never hidden."""
+    """Two runs started together: default names differ; two runs given the same run_dir never share it: the
+    second is refused in one line if the first had claimed it by then, or goes to `<run_dir>-2` with a warning."""
     import os
     import subprocess
     import sys
@@ -154,13 +155,21 @@ def test_parallel_launches_get_their_own_run_dirs(tmp_path):
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 env={**os.environ, "PYTHONPATH": str(ROOT)})
 
-    for args in ([["seed=0"], ["seed=0"]], [["run_dir=same"], ["run_dir=same"]]):
-        procs = [launch(*a) for a in args]
-        outs = [p.communicate(timeout=300) for p in procs]
-        assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]
-        assert not any("Traceback" in err for _, err in outs)
+    procs = [launch("seed=0"), launch("seed=0")]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]
     defaults = sorted(p.name for p in (tmp_path / "runs").iterdir())
     assert len(defaults) == 2 and all(name.startswith("cartpole-ppo-") for name in defaults)
-    assert (tmp_path / "same" / "summary.json").exists() and (tmp_path / "same-2" / "summary.json").exists()
-    assert not list(tmp_path.glob(".*incomplete*")) and not list((tmp_path / "runs").glob(".*"))
-    assert "warning: run_dir 'same' was taken by another run" in "".join(err for _, err in outs)
+
+    procs = [launch("run_dir=same"), launch("run_dir=same")]
+    outs = [p.communicate(timeout=300) for p in procs]
+    codes = sorted(p.returncode for p in procs)
+    errors = "".join(err for _, err in outs)
+    assert "Traceback" not in errors
+    assert (tmp_path / "same" / "summary.json").exists() and not (tmp_path / "same" / "INCOMPLETE").exists()
+    if codes == [0, 0]:
+        assert (tmp_path / "same-2" / "summary.json").exists()
+        assert "warning: run_dir 'same' was taken by another run; this run goes to 'same-2'" in errors
+    else:
+        assert codes == [0, 2] and "error: run_dir='same' already exists and is not empty" in errors
+        assert not (tmp_path / "same-2").exists()
