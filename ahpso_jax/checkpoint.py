@@ -7,8 +7,8 @@ swarm's RNG keys, counters: the chunk carry, as its flattened leaves), the
 many segments are done, a fingerprint of the config, and the shapes and
 dtypes of the leaves. Orbax writes each into a temporary folder and renames it
 when complete, so a kill mid-write leaves no checkpoint that looks whole; then
-`sha256.json` records a digest of each of its files. The newest `keep` are
-kept.
+`sha256.json` records a digest of each of its files. Saves run in orbax's
+background thread, overlapping the next chunk. The newest `keep` are kept.
 
 On resume the newest checkpoint that reads back and matches the run (same
 config fingerprint, same leaves) is used. One that does not is reported in one
@@ -54,9 +54,10 @@ def _digests(folder: Path) -> dict:
 def _verify(folder: Path) -> None:
     """Compare a checkpoint's files with the digests written after it was saved (a truncated or
     altered file fails here, before orbax reads it: orbax's readers print tracebacks from their
-    threads on such files)."""
+    threads on such files). A checkpoint whose digests were not written yet (a kill in the
+    ~50 ms between orbax's rename and them) is left to orbax's own checks."""
     if not (folder / MANIFEST).is_file():
-        raise ValueError(f"it has no {MANIFEST} (the save did not finish)")
+        return
     expected = json.loads((folder / MANIFEST).read_text())
     actual = _digests(folder)
     for name in sorted(set(expected) | set(actual)):
@@ -74,20 +75,30 @@ class Checkpoints:
     def __init__(self, directory: Path, keep: int, fingerprint: str):
         self.directory = Path(directory)
         self.fingerprint = fingerprint
+        self._saving = None  # the step being written in the background
+        # async: `save` returns once orbax has the arrays (~10 ms here, against ~50 ms for the
+        # whole write of a pendulum run's state); the write overlaps the next chunk
         self._manager = ocp.CheckpointManager(
             self.directory.absolute(),
-            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=False))
+            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=True))
 
     def save(self, segments_done: int, leaves: list, history_state: dict) -> None:
         meta = {"segments_done": segments_done, "fingerprint": self.fingerprint, "leaves": _layout(leaves)}
         state = {"carry": {f"{i:04d}": x for i, x in enumerate(leaves)}, "history": history_state}
+        self.settle()
+        self._saving = segments_done
         self._manager.save(segments_done, args=ocp.args.Composite(
             state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)))
+
+    def settle(self) -> None:
+        """Wait for the save in flight, then write its digests. train.py calls this just after
+        starting the next chunk, so the wait overlaps the chunk's compute."""
         self._manager.wait_until_finished()
-        folder = self.directory / str(segments_done)
-        manifest = json.dumps(_digests(folder), indent=0)
-        (folder / (MANIFEST + ".tmp")).write_text(manifest)
-        os.replace(folder / (MANIFEST + ".tmp"), folder / MANIFEST)
+        if self._saving is not None:
+            folder = self.directory / str(self._saving)
+            (folder / (MANIFEST + ".tmp")).write_text(json.dumps(_digests(folder), indent=0))
+            os.replace(folder / (MANIFEST + ".tmp"), folder / MANIFEST)
+            self._saving = None
 
     def restore_latest(self, template_leaves: list):
         """`(segments_done, leaves, history_state)` of the newest usable checkpoint, or None if
@@ -133,4 +144,6 @@ class Checkpoints:
         return aside
 
     def close(self) -> None:
+        """Finish the last save, then release orbax's threads."""
+        self.settle()
         self._manager.close()

@@ -147,7 +147,9 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
         with _stop_requests() as stop:
             while history.segments_done < n_segments:
                 t_chunk = time.perf_counter()
-                carry, chunk_metrics = run_chunk(carry, jnp.int32(history.segments_done))
+                carry, chunk_metrics = run_chunk(carry, jnp.int32(history.segments_done))  # dispatched
+                if checkpoints is not None:
+                    checkpoints.settle()  # the last chunk's checkpoint, finished while this one computes
                 chunk_metrics = jax.device_get(chunk_metrics)  # waits for the chunk
                 segments = min(chunk, n_segments - history.segments_done)
                 history.record_times(progress.times)

@@ -47,8 +47,8 @@ def main() -> None:
              "|---|---|---|---|---|---|"]
     for name, runs in results.items():
         best = min(s["train_time_s"] for s in runs)
-        lines.append(f"| {name} | {runs[0]['segments_per_chunk']} | {best:.2f} | "
-                     f"{', '.join(f'{s['train_time_s']:.2f}' for s in runs)} | "
+        all_runs = ", ".join(f"{s['train_time_s']:.2f}" for s in runs)
+        lines.append(f"| {name} | {runs[0]['segments_per_chunk']} | {best:.2f} | {all_runs} | "
                      f"{min(s['wall_time_s'] for s in runs):.2f} | {100 * (best / base - 1):+.1f}% |")
     out = HERE / "results" / "bench_checkpoints.md"
     out.write_text("\n".join(lines) + "\n")
