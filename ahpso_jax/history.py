@@ -42,8 +42,9 @@ class History:
         return first, last
 
     def state(self) -> dict:
-        """What a checkpoint stores (arrays only)."""
-        return {"metrics": dict(self.metrics), "segment_times": self.segment_times}
+        """What a checkpoint stores (arrays only): copies, as orbax writes them in the background
+        while the next chunk's rows are filled in."""
+        return {"metrics": {k: v.copy() for k, v in self.metrics.items()}, "segment_times": self.segment_times.copy()}
 
     def load(self, state: dict, segments_done: int) -> None:
         self.metrics = {k: np.asarray(v) for k, v in state["metrics"].items()}

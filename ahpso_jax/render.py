@@ -62,24 +62,25 @@ def save_gif(observations: np.ndarray, env_name: str, path, fps: int = 25, every
              title: str = "") -> Path:
     """Draw every `every`-th observation's cart and pole and write them to `path` as a GIF
     (at 0.02 s per env step, `every=2` and 25 fps play in real time)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
 
     if env_name not in POSE:
         raise ValueError(f"no drawing for env={env_name!r}; valid: {', '.join(POSE)}")
     ix, itheta, length, track = POSE[env_name]
     frames = observations[::every]
-    fig, ax = plt.subplots(figsize=(5, 2.6), dpi=80)
+    fig = Figure(figsize=(5, 2.6), dpi=80)  # no pyplot: a notebook's own backend is left as it is
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     ax.set_xlim(-track - 0.3, track + 0.3)
     ax.set_ylim(-0.3, length + 0.2)
     ax.set_aspect("equal")
     ax.axhline(0, color="0.6", lw=1)
     for side in (-track, track):
         ax.axvline(side, color="0.8", lw=1, ls="--")
-    cart = plt.Rectangle((0, -0.1), 0.4, 0.2, color="tab:blue")
+    cart = Rectangle((0, -0.1), 0.4, 0.2, color="tab:blue")
     ax.add_patch(cart)
     (pole,) = ax.plot([], [], lw=4, color="tab:orange", solid_capstyle="round")
     label = ax.text(0.02, 0.92, "", transform=ax.transAxes, fontsize=8)
@@ -96,7 +97,6 @@ def save_gif(observations: np.ndarray, env_name: str, path, fps: int = 25, every
 
     path = Path(path)
     FuncAnimation(fig, draw, frames=len(frames)).save(path, writer=PillowWriter(fps=fps))
-    plt.close(fig)
     return path
 
 

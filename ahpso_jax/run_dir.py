@@ -224,10 +224,7 @@ def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: st
     """Mean training return across seeds (min-max band) against PPO iteration (the paper's axis),
     real env steps (PPO's and the swarm's; the mean over seeds where they differ) and wall-clock.
     `returns` is `[iterations, seeds]`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: a notebook's own backend is left as it is
 
     r = forward_fill(returns)
     with warnings.catch_warnings():  # all-NaN rows before the first finished episode
@@ -236,7 +233,8 @@ def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: st
     steps = np.asarray(shared["env_steps"]).reshape(r.shape[0], -1).mean(axis=1)
     axes_x = [(np.arange(1, r.shape[0] + 1), "PPO iteration"), (steps, "real env steps (PPO + swarm)"),
               (shared["wall_time_s"], "wall-clock (s)")]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), dpi=100, sharey=True)
+    fig = Figure(figsize=(13, 3.6), dpi=100)
+    axes = fig.subplots(1, 3, sharey=True)
     for ax, (x, label) in zip(axes, axes_x):
         ax.plot(x, mean, lw=1.5, label=f"mean of {r.shape[1]} seed(s)")
         if r.shape[1] > 1:
@@ -248,4 +246,3 @@ def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: st
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)

@@ -52,6 +52,23 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     with pytest.raises(ValueError, match="obs_noise=-1"):
         ahpso_jax.evaluate_run(run, obs_noise=-1)
 
+    import subprocess
+    import sys
+
+    from PIL import Image
+
+    result = subprocess.run([sys.executable, "-m", "ahpso_jax.evaluate", "run_dir=out", "episodes=3", "render=ep.gif"],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0] == "ppo on cartpole (the task as trained), 3 deterministic episodes per seed:"
+    assert lines[1] == f"  seed 0: {returns[0].mean():.1f} +- {returns[0].std():.1f}"  # evaluate_run's numbers
+    assert lines[-1].startswith("rendered seed 0's episode")
+    assert Image.open(tmp_path / "ep.gif").n_frames > 1
+    bad = subprocess.run([sys.executable, "-m", "ahpso_jax.evaluate", "run_dir=out", "episode=3"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and bad.stderr.startswith("error: unknown key 'episode'; valid: run_dir, episodes")
+
 
 def test_continuous_policy_is_in_env_units(cli, tmp_path):
     result = cli("algo=ppo", "env=inverted_pendulum", "total_timesteps=512", "ppo.num_envs=8", "ppo.num_steps=64",
