@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__.strip())
         return 0
-    from ahpso_jax import run_dir as run_dir_lib
+    from ahpso_jax.run import run_dir as run_dir_lib
     from ahpso_jax.policy import evaluate_run
 
     try:

@@ -8,9 +8,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from ahpso_jax import envs, networks
-from ahpso_jax.evaluation import make_evaluate
-from ahpso_jax import run_dir as run_dir_lib
+from ahpso_jax import envs
+from ahpso_jax.algos import networks
+from ahpso_jax.algos.evaluation import make_evaluate
+from ahpso_jax.run import run_dir as run_dir_lib
 from ahpso_jax.training import compiler_options, make_env, make_policy_actor, shard_seeds
 
 

@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ahpso_jax import networks
-from ahpso_jax import run_dir as run_dir_lib
+from ahpso_jax.algos import networks
+from ahpso_jax.run import run_dir as run_dir_lib
 from ahpso_jax.training import make_env, make_policy_actor
 
 # env -> (index of the cart position in obs, index of the pole angle, pole length in m, half track in m)

@@ -29,11 +29,11 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from ahpso_jax import checkpoint as checkpoint_lib  # noqa: E402
+from ahpso_jax.run import checkpoint as checkpoint_lib  # noqa: E402
 from ahpso_jax import config as config_lib  # noqa: E402
-from ahpso_jax import run_dir as run_dir_lib  # noqa: E402
-from ahpso_jax.history import History  # noqa: E402
-from ahpso_jax.progress import Progress  # noqa: E402
+from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
+from ahpso_jax.run.history import History  # noqa: E402
+from ahpso_jax.run.progress import Progress  # noqa: E402
 from ahpso_jax.training import compiler_options, make_train, seed_keys  # noqa: E402
 
 # metrics whose NaN or inf stops a run (DDPG's losses are NaN by design during its warm-up;
@@ -136,7 +136,7 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
         run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared)
     log = None
     if cfg.logger == "tensorboard":
-        from ahpso_jax.live_log import TensorBoardLog
+        from ahpso_jax.run.live_log import TensorBoardLog
 
         log = TensorBoardLog(run_dir, history.iterations_done)
 

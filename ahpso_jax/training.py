@@ -26,8 +26,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ahpso_jax import ddpg, envs, hybrid, networks, ppo
-from ahpso_jax.evaluation import make_evaluate
+from ahpso_jax import envs
+from ahpso_jax.algos import ddpg, hybrid, networks, ppo
+from ahpso_jax.algos.evaluation import make_evaluate
 
 
 PROGRESS_REPORTS = 256

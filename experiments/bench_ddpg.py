@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ahpso_jax.run_dir import forward_fill
+from ahpso_jax.run.run_dir import forward_fill
 from bench_ppo import first_pass, time_training
 
 RESULTS = Path(__file__).parent / "results"

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ahpso_jax import config, envs, training
-from ahpso_jax.run_dir import forward_fill
+from ahpso_jax.run.run_dir import forward_fill
 from ahpso_jax.train import compiler_options
 
 RESULTS = Path(__file__).parent / "results"

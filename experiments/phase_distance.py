@@ -26,7 +26,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from jax.flatten_util import ravel_pytree  # noqa: E402
 
-from ahpso_jax import config, hybrid, networks, training  # noqa: E402
+from ahpso_jax import config, training  # noqa: E402
+from ahpso_jax.algos import hybrid, networks
 
 RESULTS = Path(__file__).parent / "results"
 

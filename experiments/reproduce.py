@@ -64,7 +64,7 @@ host_devices.split_cpu()
 import numpy as np  # noqa: E402
 
 from ahpso_jax import config, evaluate_run, stats  # noqa: E402
-from ahpso_jax.run_dir import forward_fill  # noqa: E402
+from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
 from ahpso_jax.train import run  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"

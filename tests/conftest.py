@@ -5,7 +5,17 @@ from pathlib import Path
 
 import pytest
 
-from ahpso_jax import host_devices
+# Many tests compile the same programs again (a killed run and its resume, solo runs beside batches):
+# JAX's persistent compilation cache, shared by the session's processes (subprocesses inherit the
+# variables), compiles each once. Programs with a host callback (the training chunks, which report
+# progress) are not cached by JAX; their init and final-evaluation programs are.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import tempfile
+
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="ahpso-jax-xla-cache-")
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+
+from ahpso_jax import host_devices  # noqa: E402
 
 host_devices.split_cpu()  # as the CLI does: in-process runs shard their seeds over one device per core
 

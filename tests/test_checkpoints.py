@@ -119,7 +119,7 @@ def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
     assert not (run / "summary.json").exists()
     rows = list(csv.DictReader(open(run / "metrics.csv")))
     assert len(rows) >= 2 and rows[0]["iteration"] == "0"
-    from ahpso_jax.live_log import read_scalars
+    from ahpso_jax.run.live_log import read_scalars
 
     live = read_scalars(run)
     assert live["train/return"] and live["env_steps/per_s"]
@@ -208,7 +208,8 @@ def test_bad_resume_is_one_line(tmp_path, args, message):
 
 
 def test_a_claimed_run_dir_sends_the_next_run_beside_it(tmp_path, capsys):
-    from ahpso_jax import config, run_dir
+    from ahpso_jax import config
+    from ahpso_jax.run import run_dir
 
     cfg = config.load(["algo=ppo"])
     first = run_dir.claim(tmp_path / "same", cfg)

@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ahpso_jax import config, ddpg, training
+from ahpso_jax import config, training
+from ahpso_jax.algos import ddpg
 
 
 def test_buffer_insertion_wraps_and_sampling_sees_only_filled_slots():
@@ -69,7 +70,7 @@ def test_ddpg_solves_inverted_pendulum(trained, tmp_path):
 
 
 def test_critic_target_ignores_a_non_finite_next_state_at_termination():
-    from ahpso_jax import ddpg
+    from ahpso_jax.algos import ddpg
 
     reward = jnp.array([1.0, 1.0, 0.5])
     terminated = jnp.array([1.0, 0.0, 1.0])

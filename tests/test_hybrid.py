@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
 
-from ahpso_jax import config, hybrid, networks, training
-from ahpso_jax.evaluation import Episodes, make_evaluate
+from ahpso_jax import config, training
+from ahpso_jax.algos import hybrid, networks
+from ahpso_jax.algos.evaluation import Episodes, make_evaluate
 
 TINY = ["env=cartpole", "total_timesteps=5120", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2",
         "swarm.interval=5", "swarm.num_particles=5", "swarm.iterations=3", "max_episode_steps=60"]

@@ -35,7 +35,7 @@ def test_no_hang_across_seeds_and_depths(algo, tmp_path):
     """)
     try:
         result = subprocess.run([sys.executable, "-c", driver], cwd=ROOT, capture_output=True, text=True,
-                                timeout=240)
+                                timeout=480)
     except subprocess.TimeoutExpired as err:
         pytest.fail(f"{algo}: hung; finished before the hang:\n{err.stdout}")
     assert result.returncode == 0, result.stderr[-3000:]

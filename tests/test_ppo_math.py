@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from ahpso_jax import networks, ppo
+from ahpso_jax.algos import networks, ppo
 
 
 def gae_reference(rewards, values, next_values, terminated, truncated, gamma, lam):

@@ -3,7 +3,7 @@
 import io
 import time
 
-from ahpso_jax.progress import Progress
+from ahpso_jax.run.progress import Progress
 
 
 def test_watchdog_warns_when_reports_stop():

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from ahpso_jax import networks
+from ahpso_jax.algos import networks
 from ahpso_jax.envs import Env
 
 # Steps per chunk (experiments/bench_hybrid.py swept 5-500). Each chunk costs a fixed ~30 us on

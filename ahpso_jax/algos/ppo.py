@@ -29,7 +29,7 @@ import optax
 import jax.flatten_util
 from flax import struct
 
-from ahpso_jax import networks
+from ahpso_jax.algos import networks
 from ahpso_jax.envs import Env, EnvState
 
 

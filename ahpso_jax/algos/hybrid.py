@@ -58,9 +58,10 @@ import optax
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from ahpso_jax import networks, ppo, swarm
+from ahpso_jax import swarm
+from ahpso_jax.algos import networks, ppo
 from ahpso_jax.envs import Env
-from ahpso_jax.evaluation import Episodes, make_evaluate, no_episodes
+from ahpso_jax.algos.evaluation import Episodes, make_evaluate, no_episodes
 
 # per phase, NaN on iterations without one
 PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
