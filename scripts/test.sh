@@ -3,6 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-# two workers, one test file each at a time (module fixtures stay on one worker): most tests wait on
+# two workers (tests marked with one xdist_group stay on one worker): most tests wait on
 # single-threaded XLA compiles, so the 2-core machine runs two of them at once
-exec .venv/bin/python -m pytest -q -n 2 --dist loadfile "$@"
+exec .venv/bin/python -m pytest -q -n 2 --dist loadgroup "$@"

@@ -18,6 +18,7 @@ import pytest
 
 from conftest import run_cli
 
+pytestmark = pytest.mark.xdist_group("checkpoints")  # one worker: the tests share the uninterrupted runs
 TIMEOUT = 300
 # two seeds (sharded over the two host devices), a checkpoint every few segments, many chunks
 RUNS = {
