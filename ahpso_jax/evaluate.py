@@ -18,8 +18,6 @@ from ahpso_jax import host_devices
 
 host_devices.split_cpu()  # before JAX starts: seeds sharded over one device per core, as in training
 
-import numpy as np  # noqa: E402
-
 ENV_KNOBS = ("pole_mass_scale", "pole_length_scale", "obs_noise", "action_noise")
 KEYS = {"run_dir": str, "episodes": int, "seed": int, "render": str, "seed_index": int,
         **{k: float for k in ENV_KNOBS}}
