@@ -190,17 +190,18 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
 
 def _check_finite(history: History, first: int, last: int, params, run_dir: Path) -> None:
     """Stop on the first NaN or inf in this chunk's losses or returns, or in the params after it."""
-    folder = run_dir / "checkpoints"
-    saved = sorted(int(p.name) for p in folder.iterdir() if p.name.isdigit()) if folder.is_dir() else []
-    kept = (f"; the last good checkpoint is {folder / str(saved[-1])}" if saved
-            else "; no checkpoint had been written")
     bad = history.first_non_finite(first, last, CHECKED_METRICS)
     if bad is not None:
         name, i, s = bad
-        raise NonFinite(f"non-finite {name} at iteration {i} (seed index {s}){kept}")
-    finite = [bool(np.isfinite(np.asarray(x)).all()) for x in jax.tree.leaves(params)]
-    if not all(finite):
-        raise NonFinite(f"non-finite parameters after iterations {first}-{last - 1}{kept}")
+        raise NonFinite(f"non-finite {name} at iteration {i} (seed index {s}){_last_good(run_dir)}")
+    if not all(bool(np.isfinite(np.asarray(x)).all()) for x in jax.tree.leaves(params)):
+        raise NonFinite(f"non-finite parameters after iterations {first}-{last - 1}{_last_good(run_dir)}")
+
+
+def _last_good(run_dir: Path) -> str:
+    folder = run_dir / "checkpoints"
+    saved = sorted(int(p.name) for p in folder.iterdir() if p.name.isdigit()) if folder.is_dir() else []
+    return f"; the last good checkpoint is {folder / str(saved[-1])}" if saved else "; no checkpoint had been written"
 
 
 def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time, train_time) -> dict:
@@ -248,11 +249,8 @@ def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time
 def _parse(argv: list[str]):
     """(cfg, run_dir, resume) from the command line; ConfigError (one line) on bad input."""
     resume = [a.split("=", 1)[1] for a in argv if a.startswith("resume=")]
-    if not resume:
-        cfg = config_lib.load(argv)
-        run_dir = Path(cfg.run_dir) if cfg.run_dir else run_dir_lib.default_run_dir(cfg)
-        run_dir_lib.check_target(run_dir)
-        return cfg, run_dir, False
+    if not resume:  # run() resolves, checks and claims the run directory, before compiling
+        return config_lib.load(argv), None, False
     if len(resume) > 1 or not resume[0]:
         raise config_lib.ConfigError("resume= takes one run directory, e.g. resume=runs/my-run")
     others = [a for a in argv if not a.startswith("resume=")]
