@@ -10,20 +10,34 @@ is valid, which the CLI prints before exiting with status 2.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import List, Optional
+from typing import Any, Dict, List, Optional
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from ahpso_jax.envs import ENV_NAMES
 from ahpso_jax.swarm.ahpso import AHPSOConfig
+from ahpso_jax.swarm.pso import PSOConfig
 
 ALGOS = ("ahpso_ppo", "ppo", "ddpg")
 METHODS = ("ahpso", "pso")  # swarm.method
 ACCEPT_RULES = ("always", "verified")  # swarm.accept
 LOGGERS = ("none", "tensorboard")
+
+# `sweep.<key>=[a, b, ...]` may name these: numeric keys that change no array shape and no loop
+# length, so their values can be a leading (vmapped) axis of one program. By group, with the
+# algorithms that read them (a swept key the run never reads is refused, not ignored).
+SWEEPABLE = {
+    "ppo": ("lr", "gamma", "gae_lambda", "clip_eps", "ent_coef", "vf_coef", "max_grad_norm"),
+    "swarm": ("w_max", "w_min", "c1_max", "c1_min", "c2_min", "c2_max", "sigma", "init_scale", "v_max",
+              "stagnation_limit", "elite_streak"),
+    "ddpg": ("noise", "random_action_prob", "gamma", "tau", "actor_lr", "critic_lr", "warmup_steps"),
+}
+SWEEP_READERS = {"ppo": ("ppo", "ahpso_ppo"), "swarm": ("ahpso_ppo",), "ddpg": ("ddpg",)}
 
 
 class ConfigError(ValueError):
@@ -128,6 +142,9 @@ class Config:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
+    # sweep.<key>=[a, b, ...]: a grid over SWEEPABLE keys, crossed with the seeds, in one program
+    # (sweep.py); e.g. 'sweep.ppo.lr=[1e-4,3e-4,1e-3]'
+    sweep: Dict[str, Any] = field(default_factory=dict)
 
 
 def _env_defaults(env: str) -> DictConfig:
@@ -168,6 +185,11 @@ def _check_keys(keys: list[str]) -> None:
     """Unknown keys fail with the valid keys at that level."""
     schema = OmegaConf.to_container(OmegaConf.structured(Config))
     for dotted in keys:
+        if dotted in ("sweep", "sweep."):
+            raise ConfigError("sweep takes one key at a time: sweep.<key>=[a,b,...], e.g. 'sweep.ppo.lr=[1e-4,3e-4]'")
+        if dotted.startswith("sweep."):
+            _check_keys([dotted[len("sweep."):]])  # the swept key must exist; validate() says if it can be swept
+            continue
         node, path = schema, []
         for part in dotted.split("."):
             if not isinstance(node, dict) or part not in node:
@@ -289,6 +311,75 @@ def validate(cfg) -> None:
             _require(all(w >= 1 for w in widths), f"{group}.{key}={widths} must be positive widths")
     for key in ("actor_hidden", "critic_hidden"):
         _require(len(cfg.ddpg[key]) >= 1, f"ddpg.{key}=[] must have at least one hidden layer")
+    _validate_sweep(cfg)
+
+
+def swept(cfg) -> dict[str, list]:
+    """The swept keys and their values, `{"ppo.lr": [1e-4, 3e-4], ...}`, in the order given."""
+    out = {}
+
+    def walk(node, prefix):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+            else:
+                out[prefix + k] = v
+
+    walk(OmegaConf.to_container(cfg.sweep) if "sweep" in cfg else {}, "")
+    return out
+
+
+def _sweepable_keys(cfg) -> list[str]:
+    keys = [f"{group}.{k}" for group, names in SWEEPABLE.items() if cfg.algo in SWEEP_READERS[group] for k in names]
+    if cfg.algo == "ahpso_ppo" and cfg.swarm.method == "pso":  # plain PSO has fixed constants (Clerc-Kennedy)
+        pso = {f.name for f in dataclasses.fields(PSOConfig)}
+        keys = [k for k in keys if not k.startswith("swarm.") or k.split(".", 1)[1] in pso]
+    return keys
+
+
+def _validate_sweep(cfg) -> None:
+    """Each swept key is sweepable for this run; each value is a number the key accepts, and every
+    point of the grid is a valid config (relations between keys included)."""
+    sweep = swept(cfg)
+    if not sweep:
+        return
+    valid = _sweepable_keys(cfg)
+    schema = OmegaConf.structured(Config)
+    for key, values in sweep.items():
+        group, name = key.split(".", 1) if "." in key else ("", key)
+        if key not in valid:
+            kind = type(OmegaConf.select(schema, key)).__name__ if OmegaConf.select(schema, key) is not None else "?"
+            if group in SWEEPABLE and name in SWEEPABLE[group]:
+                why = (f"{key} is not read by algo={cfg.algo}" +
+                       (f" with swarm.method={cfg.swarm.method}" if group == "swarm" and cfg.algo == "ahpso_ppo" else ""))
+            elif kind in ("int", "list", "ListConfig"):
+                why = f"{key} changes array shapes or loop lengths, so it cannot be a vmapped axis of one program"
+            else:
+                why = f"{key} is not a numeric hyperparameter"
+            raise ConfigError(f"sweep.{key}: {why}; sweepable here: {', '.join(valid)}")
+        integer = isinstance(OmegaConf.select(schema, key), int)
+        ok = isinstance(values, list) and len(values) >= 1 and all(
+            isinstance(v, int) if integer else isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+        if not ok:
+            raise ConfigError(f"sweep.{key}={values!r} must be a non-empty list of {'integers' if integer else 'numbers'},"
+                              f" e.g. sweep.{key}=[{'1,2,3' if integer else '0.1,0.2'}]")
+        if len(set(values)) != len(values):
+            raise ConfigError(f"sweep.{key}={values!r} repeats a value")
+    for point in sweep_grid(cfg):
+        single = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{k}={v}" for k, v in point.items()]))
+        single.sweep = {}
+        try:
+            validate(single)
+        except ConfigError as err:
+            raise ConfigError(f"sweep: the grid point {', '.join(f'{k}={v}' for k, v in point.items())} "
+                              f"is not valid: {err}") from None
+
+
+def sweep_grid(cfg) -> list[dict]:
+    """Every combination of the swept values, the first key varying slowest: `[{"ppo.lr": 1e-4,
+    "swarm.sigma": 0.1}, ...]`; `[{}]` (one setting: the config itself) without a sweep."""
+    sweep = swept(cfg)
+    return [dict(zip(sweep, combo)) for combo in itertools.product(*sweep.values())]
 
 
 def from_container(data: dict) -> DictConfig:
@@ -298,5 +389,5 @@ def from_container(data: dict) -> DictConfig:
     return cfg
 
 
-__all__ = ["ALGOS", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "DDPGConfig", "load", "validate",
+__all__ = ["ALGOS", "SWEEPABLE", "swept", "sweep_grid", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "DDPGConfig", "load", "validate",
            "from_container"]

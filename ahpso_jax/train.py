@@ -31,6 +31,7 @@ from omegaconf import OmegaConf  # noqa: E402
 
 from ahpso_jax.run import checkpoint as checkpoint_lib  # noqa: E402
 from ahpso_jax import config as config_lib  # noqa: E402
+from ahpso_jax import sweep as sweep_lib  # noqa: E402
 from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
 from ahpso_jax.run.history import History  # noqa: E402
 from ahpso_jax.run.progress import Progress  # noqa: E402
@@ -106,7 +107,8 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
     progress = Progress(enabled=cfg.progress)
     trainer = make_train(cfg, progress=progress)
     keys = seed_keys(cfg)
-    seeds = list(range(cfg.seed, cfg.seed + cfg.num_seeds))
+    seeds = sweep_lib.row_seeds(cfg)  # one per row: the seeds, once per sweep setting
+    swept = {k: v.tolist() for k, v in sweep_lib.row_values(cfg).items()}  # metrics.csv columns
     n_segments, chunk = trainer.num_segments, trainer.segments_per_chunk
 
     t0 = time.perf_counter()
@@ -117,7 +119,7 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
     finish = jax.jit(trainer.finish).lower(carry, keys).compile(options)
     compile_time = time.perf_counter() - t0
 
-    history = History(trainer.num_iterations, n_segments, cfg.num_seeds, trainer.steps_per_iteration)
+    history = History(trainer.num_iterations, n_segments, trainer.num_rows, trainer.steps_per_iteration)
     checkpoints = None
     if chunk < n_segments:  # checkpoint_every=0, or one chunk for the whole run: nothing to resume from
         checkpoints = checkpoint_lib.Checkpoints(run_dir / "checkpoints", cfg.keep_checkpoints,
@@ -133,7 +135,7 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
     metrics_csv = run_dir / "metrics.csv"
     if history.iterations_done:  # the checkpoint's rows, and none written after it (the first chunk writes anew)
         metrics, shared = history.columns()
-        run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared)
+        run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, swept=swept)
     log = None
     if cfg.logger == "tensorboard":
         from ahpso_jax.run.live_log import TensorBoardLog
@@ -157,7 +159,7 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
                     elapsed_before + time.perf_counter() - t_resumed
                 first, last = history.add(chunk_metrics, segments)
                 metrics, shared = history.columns()
-                run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, first, last)
+                run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, first, last, swept=swept)
                 if log is not None:
                     steps = float(np.sum(shared["env_steps"][last - 1] - (shared["env_steps"][first - 1] if first else 0)))
                     log.write(metrics, shared, first, last, steps / max(time.perf_counter() - t_chunk, 1e-9))
@@ -180,6 +182,8 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
     summary = _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time, train_time)
     run_dir_lib.plot_learning_curve(run_dir / "learning_curve.png", metrics["return_mean"], shared,
                                     title=f"{cfg.algo} on {cfg.env}")
+    if summary.get("sweep"):
+        sweep_lib.plot(run_dir / sweep_lib.PLOT_FILE, cfg, summary["sweep"])
     run_dir_lib.save_params(run_dir / run_dir_lib.PARAMS_FILE, trainer.params_of(carry.state))
     summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
     run_dir_lib.write_summary(run_dir / "summary.json", summary)
@@ -212,6 +216,7 @@ def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time
         "algo": cfg.algo,
         "num_seeds": cfg.num_seeds,
         "seeds": list(range(cfg.seed, cfg.seed + cfg.num_seeds)),
+        # one per row: per seed, or for a sweep per (setting, seed), setting-major (see "sweep")
         "final_return": [float(r) for r in final_returns.mean(axis=1)],
         "final_return_mean": float(final_returns.mean()),
         "eval_episodes": cfg.eval_episodes,
@@ -233,6 +238,8 @@ def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time
         "jax_version": jax.__version__,
         "device": str(jax.devices()[0].platform),
     }
+    if config_lib.swept(cfg):
+        summary["sweep"] = sweep_lib.summarize(cfg, final_returns)
     if "swarm_gain" in metrics and total_swarm:
         gains = metrics["swarm_gain"][np.isfinite(metrics["swarm_gain"][:, 0])]
         summary["swarm_phases"] = int(gains.shape[0])
@@ -287,7 +294,14 @@ def main(argv: list[str] | None = None) -> int:
     except NonFinite as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
-    returns = ", ".join(f"{r:.1f}" for r in summary["final_return"])
+    if "sweep" in summary:  # one line per setting
+        for setting in summary["sweep"]["settings"]:
+            lo, hi = setting["final_return_iqm_ci95"]
+            print(", ".join(f"{k}={setting[k]:g}" for k in summary["sweep"]["keys"]) +
+                  f": final return IQM {setting['final_return_iqm']:.1f} [{lo:.1f}, {hi:.1f}] over {cfg.num_seeds} seed(s)")
+        returns = f"{len(summary['sweep']['settings'])} settings x {cfg.num_seeds} seed(s)"
+    else:
+        returns = ", ".join(f"{r:.1f}" for r in summary["final_return"])
     print(f"{cfg.algo} on {cfg.env}: final return {returns} | {summary['env_steps_total']:,} env steps | "
           f"compile {summary['compile_time_s']:.1f} s, train {summary['train_time_s']:.1f} s | {summary['run_dir']}")
     return 0

@@ -14,6 +14,11 @@ are vmapped, or, with `deterministic_batching`, run one after another
 beside it. Users who want `jax.vmap(train)` over their own batch axis can vmap
 `make_train(cfg).train_one`.
 
+A sweep (`sweep.<key>=[...]`, sweep.py) makes the leading axis *rows*: every
+setting of the grid crossed with the seeds, setting-major. Each row's swept
+values ride in the carry and the algorithm is built, inside the trace, from a
+config view holding them, so the whole grid is one compiled program.
+
 Nothing here touches files or the clock; the only host round-trip is the
 optional `progress` callback (`jax.debug.callback`, unordered).
 """
@@ -27,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ahpso_jax import envs
+from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.algos import ddpg, hybrid, networks, ppo
 from ahpso_jax.algos.evaluation import make_evaluate
 
@@ -35,16 +41,18 @@ PROGRESS_REPORTS = 256
 
 
 class Carry(NamedTuple):
-    """What one chunk hands the next: the learner state and each seed's swarm env steps so far
-    (a float display count for the progress bar), both with a leading seed axis."""
+    """What one chunk hands the next, each with a leading row (seed) axis: the learner state, each
+    row's swarm env steps so far (a float display count for the progress bar), and each row's
+    swept values (`{"ppo.lr": [rows]}`; empty without a sweep)."""
 
     state: object
     swarm_steps: jax.Array
+    values: dict
 
 
 class Trainer(NamedTuple):
     train: Callable  # keys [S] -> (state, metrics [I, S], final_returns [S, E]): the whole run
-    train_one: Callable  # key -> (state, metrics [I], final_returns [E])
+    train_one: Callable  # key -> (state, metrics [I], final_returns [E]), with cfg's own values (no sweep)
     # the same run in chunks of `segments_per_chunk` segments, for checkpoints (train.py):
     init: Callable  # keys [S] -> Carry
     run_chunk: Callable  # (Carry, first segment: int32 scalar) -> (Carry, metrics [segments_per_chunk * per_segment, S])
@@ -55,6 +63,7 @@ class Trainer(NamedTuple):
     steps_per_iteration: int
     num_segments: int  # outer-scan steps: iterations (ppo) or cycles (ahpso_ppo)
     segments_per_chunk: int
+    num_rows: int  # S: num_seeds times the sweep's settings (1 without a sweep)
     params_of: Callable  # state -> {"actor": ..., "critic": ...}
     traces: list  # one entry appended each time `train` or `run_chunk` is traced (compile-once check)
 
@@ -164,6 +173,12 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     actor = make_policy_actor(env, cfg)
     n_iterations, steps_per_iteration = sizes(cfg)
     init, segment, n_segments, params_of = _segments(env, cfg, n_iterations)
+    sweep_values = sweep_lib.row_values(cfg)  # {key: [rows]}; {} without a sweep
+
+    def algorithm(values):
+        """(init, segment) with one row's swept values in place of cfg's (cfg's own without a sweep)."""
+        return _segments(env, sweep_lib.view(cfg, values), n_iterations)[:2] if values else (init, segment)
+
     per_segment = n_iterations // n_segments
     chunk_segments = segments_per_chunk(cfg, n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
@@ -179,9 +194,9 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
 
     traces = []
 
-    mesh = seed_mesh(cfg.num_seeds)
-    num_seeds = cfg.num_seeds
-    num_local = num_seeds if mesh is None else num_seeds // mesh.size  # seeds per device
+    num_rows = cfg.num_seeds * sweep_lib.num_settings(cfg)
+    mesh = seed_mesh(num_rows)
+    num_local = num_rows if mesh is None else num_rows // mesh.size  # rows (seeds) per device
     if cfg.deterministic_batching:
         over_seeds = map_seeds
     elif num_local == 1:  # no batch axis at all: XLA's CPU code for size-1 batched matmuls is ~20% slower
@@ -197,20 +212,25 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         return split[:, 0], split[:, 1]
 
     def init_local(keys):
-        return Carry(over_seeds(init, split_keys(keys)[0]), jnp.zeros(keys.shape[0], jnp.float32))
+        rows = jnp.arange(keys.shape[0]) + (0 if mesh is None else jax.lax.axis_index("seed") * keys.shape[0])
+        values = {k: jnp.asarray(v)[rows] for k, v in sweep_values.items()}
+        state = over_seeds(lambda a: algorithm(a[1])[0](a[0]), (split_keys(keys)[0], values))
+        return Carry(state, jnp.zeros(keys.shape[0], jnp.float32), values)
 
     def chunk_local(carry, first, length):
         """`length` segments from segment `first`; segments past the run's end are skipped."""
 
+        values = carry.values
+
         def step(state):
-            state, metrics = over_seeds(segment, state)  # [local seeds, per_segment]
-            return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, local seeds]
+            state, metrics = over_seeds(lambda a: algorithm(a[1])[1](a[0]), (state, values))  # [local rows, per_segment]
+            return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, local rows]
 
         padded = length * (n_segments // length) != n_segments  # the last chunk runs past the end
 
         def body(carry, j):
             i = first + j
-            state, swarm_steps = carry
+            state, swarm_steps, _ = carry
             if padded:
                 skipped = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(step, state)[1])
                 state, metrics = jax.lax.cond(i < n_segments, step, lambda s: (s, skipped), state)
@@ -225,10 +245,10 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
                 sums = jnp.stack([jnp.where(finite, returns, 0.0).sum(), finite.sum().astype(jnp.float32),
                                   swarm_steps.sum()])
                 sums = report_sums(sums)
-                steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_seeds) + sums[2]
+                steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_rows) + sums[2]
                 jax.lax.cond(report & is_reporter(), lambda: jax.debug.callback(
                     progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
-            return Carry(state, swarm_steps), metrics
+            return Carry(state, swarm_steps, values), metrics
 
         carry, metrics = jax.lax.scan(body, carry, jnp.arange(length))
         return carry, flatten(metrics)  # [length * per_segment, local seeds]
@@ -262,8 +282,10 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         train_seeds = on_mesh(train_local, seed, (seed, per_iteration, seed))
 
     def check(keys):
-        if keys.shape[0] != num_seeds:
-            raise ValueError(f"got {keys.shape[0]} keys; this trainer was built for num_seeds={num_seeds}")
+        if keys.shape[0] != num_rows:
+            raise ValueError(f"got {keys.shape[0]} keys; this trainer was built for {num_rows} rows "
+                             f"(num_seeds={cfg.num_seeds} x {num_rows // cfg.num_seeds} sweep setting(s)): "
+                             "make them with seed_keys(cfg)")
 
     def train(keys):
         traces.append(keys.shape)  # runs at trace time only
@@ -284,7 +306,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         return state, flatten(metrics), finish(state, k_eval)
 
     return Trainer(train, train_one, init_carry, run_chunk, finish_seeds, env, actor, n_iterations,
-                   steps_per_iteration, n_segments, chunk_segments, params_of, traces)
+                   steps_per_iteration, n_segments, chunk_segments, num_rows, params_of, traces)
 
 
 def compiler_options() -> dict:
@@ -298,8 +320,9 @@ def compiler_options() -> dict:
 
 
 def seed_keys(cfg) -> jax.Array:
-    """One key per seed: seeds `cfg.seed, cfg.seed + 1, ...`, sharded by `shard_seeds`."""
-    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(cfg.seed, cfg.seed + cfg.num_seeds))
+    """One key per row: seeds `cfg.seed, cfg.seed + 1, ...`, repeated for each sweep setting (a
+    row's key is its seed's), sharded by `shard_seeds`."""
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(sweep_lib.row_seeds(cfg)))
     return shard_seeds(keys)
 
 

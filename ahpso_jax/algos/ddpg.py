@@ -240,9 +240,9 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
         """
         key, k_noise, k_random, k_reset, k_sample = jax.random.split(state.key, 5)
         shape = (vector_steps, d.num_envs, A)
-        # the epsilon coin has a key of its own (fold_in), so the other draws are the same with it on or off
-        explore = (jax.random.uniform(jax.random.fold_in(k_random, 1), (vector_steps, d.num_envs)) < d.random_action_prob
-                   if d.random_action_prob > 0 else jnp.zeros((vector_steps, d.num_envs), bool))
+        # the epsilon coin has a key of its own (fold_in), so the other draws are the same with it on or
+        # off; drawn even at epsilon 0 (never below it), as a sweep may trace epsilon
+        explore = jax.random.uniform(jax.random.fold_in(k_random, 1), (vector_steps, d.num_envs)) < d.random_action_prob
         xs = (jax.random.normal(k_noise, shape),
               jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0), explore,
               jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (vector_steps, d.num_envs))),

@@ -164,25 +164,27 @@ def _cell(value) -> str:
 
 
 def write_metrics_csv(path: Path, metrics: dict, seeds: list[int], shared: dict, first: int = 0,
-                      last: int | None = None) -> None:
-    """Rows for iterations [first, last) (default: all), one per (iteration, seed), appended to
+                      last: int | None = None, swept: dict | None = None) -> None:
+    """Rows for iterations [first, last) (default: all), one per (iteration, row), appended to
     `path` (written anew with its header when `first` is 0). `metrics[name]` is
     `[iterations, seeds]`; `shared[name]` is `[iterations, seeds]` or `[iterations]` (the same
-    for every seed), cumulative. Empty cell: no value (no episode ended in that iteration, or a
+    for every seed), cumulative. `seeds` is each row's seed; `swept` (a sweep's keys and each row's
+    value) adds a column per key after `seed`. Empty cell: no value (no episode ended in that iteration, or a
     swarm column on an iteration that had no swarm phase)."""
     n_iter = len(shared["env_steps"])
     last = n_iter if last is None else last
     shared = {k: np.broadcast_to(np.asarray(v).reshape(len(v), -1), (len(v), len(seeds))) for k, v in shared.items()}
     known = [c for c in METRIC_COLUMNS if c in metrics]  # DDPG has no PPO losses
     extra = sorted(k for k in metrics if k not in METRIC_COLUMNS)
-    columns = ["seed", "iteration", *SHARED_COLUMNS, *known, *extra]
+    swept = swept or {}
+    columns = ["seed", *swept, "iteration", *SHARED_COLUMNS, *known, *extra]
     with open(path, "w" if first == 0 else "a", newline="") as f:
         w = csv.writer(f)
         if first == 0:
             w.writerow(columns)
         for i in range(first, last):
             for s, seed in enumerate(seeds):
-                row = {"seed": seed, "iteration": i, **{k: v[i, s] for k, v in shared.items()},
+                row = {"seed": seed, **{k: v[s] for k, v in swept.items()}, "iteration": i, **{k: v[i, s] for k, v in shared.items()},
                        **{k: np.asarray(v)[i, s] for k, v in metrics.items()}}
                 w.writerow([_cell(row[c]) for c in columns])
         f.flush()

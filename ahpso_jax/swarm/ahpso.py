@@ -91,7 +91,8 @@ class AHPSOConfig:
             raise ValueError(f"num_particles={self.num_particles}: AHPSO needs >= 3 (one per group)")
         if self.iterations < 1:
             raise ValueError(f"iterations={self.iterations} must be >= 1")
-        if self.stagnation_limit < 1 or self.elite_streak < 1:
+        limits = (self.stagnation_limit, self.elite_streak)  # arrays in a vmapped sweep: checked by config.py
+        if all(isinstance(k, int) for k in limits) and min(limits) < 1:
             raise ValueError("stagnation_limit and elite_streak must be >= 1")
 
 

@@ -1,0 +1,122 @@
+"""Vmapped sweeps (`sweep.<key>=[...]`): bad keys refused, every sweepable key traces, and a swept
+row is the plain run with that value, bit for bit."""
+
+import csv
+import json
+
+import jax
+import pytest
+from omegaconf import OmegaConf
+
+from ahpso_jax import config, sweep, training
+from ahpso_jax.train import main
+
+TINY_PPO = ["env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2",
+            "progress=false", "deterministic_batching=true"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["sweep.ppo.num_envs=[4,8]"], "sweep.ppo.num_envs: ppo.num_envs changes array shapes"),
+    (["sweep.network.actor_hidden=[[32],[64]]"], "network.actor_hidden changes array shapes"),
+    (["sweep.swarm.num_particles=[10,20]"], "swarm.num_particles changes array shapes"),
+    (["sweep.ppo.anneal_lr=[true,false]"], "ppo.anneal_lr is not a numeric hyperparameter"),
+    (["algo=ppo", "sweep.swarm.sigma=[0.1,0.2]"], "swarm.sigma is not read by algo=ppo"),
+    (["swarm.method=pso", "sweep.swarm.w_max=[0.9]"], "not read by algo=ahpso_ppo with swarm.method=pso"),
+    (["sweep.ppo.lrr=[1e-3]"], "unknown key 'ppo.lrr'"),
+    (["sweep.ppo.lr=3e-4"], "must be a non-empty list of numbers"),
+    (["sweep.ppo.lr=[]"], "must be a non-empty list of numbers"),
+    (["sweep.swarm.stagnation_limit=[2.5]"], "must be a non-empty list of integers"),
+    (["sweep.ppo.lr=[1e-3,1e-3]"], "repeats a value"),
+    (["sweep.ppo.lr=[1e-3,-1]"], "the grid point ppo.lr=-1 is not valid: ppo.lr=-1.0 must be > 0"),
+    (["sweep.swarm.w_min=[0.2,0.95]"], "swarm.w_min=0.95 must be <= swarm.w_max=0.9"),
+    (["sweep=[1]"], "sweep takes one key at a time"),
+])
+def test_bad_sweeps_are_refused_in_one_line(args, message, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+
+
+def test_grid_is_the_product_first_key_slowest_and_rows_are_setting_major():
+    cfg = config.load(["num_seeds=2", "sweep.ppo.lr=[1e-4,1e-3]", "sweep.swarm.sigma=[0.1,0.2,0.3]"])
+    grid = config.sweep_grid(cfg)
+    assert grid == [{"ppo.lr": a, "swarm.sigma": b} for a in (1e-4, 1e-3) for b in (0.1, 0.2, 0.3)]
+    values = sweep.row_values(cfg)
+    assert values["ppo.lr"].tolist() == pytest.approx([1e-4] * 6 + [1e-3] * 6)
+    assert values["swarm.sigma"].tolist() == pytest.approx([0.1, 0.1, 0.2, 0.2, 0.3, 0.3] * 2)
+    assert sweep.row_seeds(cfg) == [0, 1] * 6
+    assert config.sweep_grid(config.load([])) == [{}] and sweep.row_values(config.load([])) == {}
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
+def test_every_sweepable_key_traces(algo):
+    """All of the algorithm's sweepable keys at once, as traced values: no Python branch on them."""
+    base = [f"algo={algo}", "env=inverted_pendulum", "total_timesteps=10240", "progress=false"]
+    keys = config._sweepable_keys(config.load(base))
+    assert len(keys) >= 7
+    defaults = config.load(base)
+    cfg = config.load(base + [f"sweep.{k}=[{OmegaConf.select(defaults, k)}]" for k in keys])
+    trainer = training.make_train(cfg)
+    _, metrics, final = jax.eval_shape(trainer.train, training.seed_keys(cfg))
+    assert final.shape == (1, cfg.eval_episodes)
+
+
+def _rows(path):
+    return list(csv.DictReader(open(path)))
+
+
+def _same_rows(swept_rows, plain_rows, key):
+    """The swept run's rows for one (setting, seed) against a plain run's, all but the clock."""
+    assert len(swept_rows) == len(plain_rows) > 0
+    for a, b in zip(swept_rows, plain_rows):
+        a = {k: v for k, v in a.items() if k not in ("wall_time_s",) + key}
+        b = {k: v for k, v in b.items() if k != "wall_time_s"}
+        assert a == b
+
+
+def test_a_swept_row_is_the_plain_run_with_that_value(cli, tmp_path):
+    """3 learning rates x 2 seeds in one program (traced once), against seed 1 at lr 1e-3 alone."""
+    result = cli("algo=ppo", *TINY_PPO, "num_seeds=2", "sweep.ppo.lr=[1e-4,1e-3,3e-3]", "run_dir=swept")
+    assert result.returncode == 0, result.stderr
+    assert "ppo.lr=0.001: final return IQM" in result.stdout
+    result = cli("algo=ppo", *TINY_PPO, "seed=1", "ppo.lr=1e-3", "run_dir=plain")
+    assert result.returncode == 0, result.stderr
+
+    summary = json.loads((tmp_path / "swept" / "summary.json").read_text())
+    assert summary["traces"] == 1 and len(summary["final_return"]) == 6
+    assert summary["sweep"]["keys"] == ["ppo.lr"]
+    settings = summary["sweep"]["settings"]
+    assert [s["ppo.lr"] for s in settings] == [1e-4, 1e-3, 3e-3]
+    for s in settings:
+        assert len(s["final_return"]) == 2
+        lo, hi = s["final_return_iqm_ci95"]
+        assert lo <= s["final_return_iqm"] <= hi
+    plain = json.loads((tmp_path / "plain" / "summary.json").read_text())
+    assert settings[1]["final_return"][1] == plain["final_return"][0]
+    assert (tmp_path / "swept" / sweep.PLOT_FILE).read_bytes()[:4] == b"\x89PNG"
+
+    rows = _rows(tmp_path / "swept" / "metrics.csv")
+    assert list(rows[0])[:3] == ["seed", "ppo.lr", "iteration"]
+    assert [(r["seed"], r["ppo.lr"]) for r in rows[:6]] == [("0", "0.0001"), ("1", "0.0001"), ("0", "0.001"),
+                                                            ("1", "0.001"), ("0", "0.003"), ("1", "0.003")]
+    mine = [r for r in rows if r["seed"] == "1" and r["ppo.lr"] == "0.001"]
+    _same_rows(mine, _rows(tmp_path / "plain" / "metrics.csv"), ("ppo.lr",))
+
+
+def test_a_swept_grid_point_of_the_hybrid_is_the_plain_run(cli, tmp_path):
+    """A 2 x 2 grid over a float and an int swarm key, with a swarm phase per cycle."""
+    tiny = [*TINY_PPO, "total_timesteps=3072", "swarm.interval=2", "swarm.iterations=3", "swarm.num_particles=4"]
+    result = cli("algo=ahpso_ppo", *tiny, "sweep.swarm.init_scale=[0.05,0.5]", "sweep.swarm.stagnation_limit=[1,2]",
+                 "run_dir=swept")
+    assert result.returncode == 0, result.stderr
+    result = cli("algo=ahpso_ppo", *tiny, "swarm.init_scale=0.5", "swarm.stagnation_limit=1", "run_dir=plain")
+    assert result.returncode == 0, result.stderr
+    rows = _rows(tmp_path / "swept" / "metrics.csv")
+    point = [r for r in rows if r["swarm.init_scale"] == "0.5" and r["swarm.stagnation_limit"] == "1"]
+    _same_rows(point, _rows(tmp_path / "plain" / "metrics.csv"), ("swarm.init_scale", "swarm.stagnation_limit"))
+    # both swept values are used: the four settings' swarm phases differ
+    runs = {}
+    for r in rows:
+        runs.setdefault((r["swarm.init_scale"], r["swarm.stagnation_limit"]), []).append(
+            (r["swarm_best_return"], r["swarm_mutations"], r["policy_loss"]))
+    assert len(set(map(tuple, runs.values()))) == 4
