@@ -138,3 +138,20 @@ def test_loss_as_a_whole_signs_and_advantage_normalisation():
     total4, stats4 = ppo.loss(params, (obs, action, old_logp, adv, values + 2.0, values), actor, critic, True, _P)
     np.testing.assert_allclose(float(stats4["value_loss"]), 4.0, rtol=1e-5)
     np.testing.assert_allclose(float(total4) - float(total), _P.vf_coef * 4.0, rtol=1e-4)
+
+
+def test_shuffle_is_a_uniform_permutation():
+    import jax
+
+    for n in (1, 2, 5, 512, 2048, 70_000):  # 70,000 > 2^16: jax.random.permutation
+        perm = np.asarray(ppo.shuffle(jax.random.PRNGKey(n), n))
+        assert perm.dtype == np.int32 and np.array_equal(np.sort(perm), np.arange(n)), n
+    n, draws = 8, 4000
+    perms = np.asarray(jax.vmap(lambda k: ppo.shuffle(k, n))(jax.random.split(jax.random.PRNGKey(0), draws)))
+    counts = np.stack([(perms == i).sum(axis=0) for i in range(n)])  # [element, position]
+    expected = draws / n
+    chi2 = ((counts - expected) ** 2 / expected).sum()
+    assert chi2 < 110, chi2  # 49 degrees of freedom: p ~ 1e-6 at 110
+    assert abs((perms[:, 0] < perms[:, 1]).mean() - 0.5) < 0.05
+    assert len({tuple(p) for p in perms}) > 3700  # 8! = 40320: 3806 distinct expected among 4000 uniform draws
+    assert np.array_equal(perms[0], np.asarray(ppo.shuffle(jax.random.split(jax.random.PRNGKey(0), draws)[0], n)))

@@ -41,6 +41,27 @@ class PPOState:
     key: jax.Array
 
 
+def shuffle(key, n: int) -> jax.Array:
+    """A random permutation of `range(n)` (the minibatch order), from one sort of packed keys.
+
+    `jax.random.permutation` sorts (random key, index) pairs; XLA's CPU sort of
+    two arrays calls a compiled comparator per comparison, about 0.7 ms for n =
+    512: a fifth of a PureJaxRL-config run (3.3 -> 2.6 s without it, 1 seed;
+    14.1 -> 9.9 s for 32 vmapped seeds on one core; experiments/bench_scaling.py).
+    Here the index lives in the low ceil(log2 n) bits of a random uint32, so the
+    sort is of one integer array, which XLA sorts natively. Equal random high
+    bits (about n^2 / 2^(33 - log2 n) pairs a call: ~1 for n = 2048) keep their
+    index order; every other pair is ordered uniformly at random. Past n = 2^16
+    (fewer than 16 random bits) it falls back to `jax.random.permutation`.
+    """
+    bits = max(1, (n - 1).bit_length())
+    if bits > 16:
+        return jax.random.permutation(key, n)
+    low = jnp.uint32((1 << bits) - 1)
+    packed = (jax.random.bits(key, (n,), jnp.uint32) & ~low) | jnp.arange(n, dtype=jnp.uint32)
+    return (jnp.sort(packed) & low).astype(jnp.int32)
+
+
 def gae(rewards, values, next_values, terminated, done, gamma: float, lam: float):
     """Generalised advantage estimation over a time-major rollout [T, ...].
 
@@ -159,7 +180,7 @@ def make_ppo(env: Env, cfg, num_iterations: int):
             updates, opt_state = optimizer.update(grads, opt_state, flat)
             return (flat + updates, opt_state), stats
 
-        perm = jax.random.permutation(key, batch_size)
+        perm = shuffle(key, batch_size)
         minibatches = jax.tree.map(lambda x: x[perm].reshape((p.num_minibatches, minibatch_size) + x.shape[1:]), batch)
         (flat, opt_state), stats = jax.lax.scan(update_minibatch, (flat, opt_state), minibatches)
         return (flat, opt_state, batch, unravel_like), stats
