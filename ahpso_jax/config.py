@@ -119,6 +119,15 @@ class DDPGConfig:
 
 
 @dataclass
+class DistributedConfig:
+    """One run over several processes or hosts (run/distributed.py); the defaults: one process."""
+
+    coordinator: Optional[str] = None  # host:port of process 0, the same for all; auto: Slurm / Open MPI
+    num_processes: int = 1
+    process_id: int = 0
+
+
+@dataclass
 class Config:
     preset: Optional[str] = None  # configs/presets/<preset>.yaml, applied over the env's defaults
     env: str = "cartpole"
@@ -142,6 +151,7 @@ class Config:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
+    distributed: DistributedConfig = field(default_factory=DistributedConfig)
     # sweep.<key>=[a, b, ...]: a grid over SWEEPABLE keys, crossed with the seeds, in one program
     # (sweep.py); e.g. 'sweep.ppo.lr=[1e-4,3e-4,1e-3]'
     sweep: Dict[str, Any] = field(default_factory=dict)
@@ -311,6 +321,15 @@ def validate(cfg) -> None:
             _require(all(w >= 1 for w in widths), f"{group}.{key}={widths} must be positive widths")
     for key in ("actor_hidden", "critic_hidden"):
         _require(len(cfg.ddpg[key]) >= 1, f"ddpg.{key}=[] must have at least one hidden layer")
+    dist = cfg.distributed
+    if dist.coordinator != "auto":
+        _require(dist.num_processes >= 1, f"distributed.num_processes={dist.num_processes} must be >= 1")
+        _require(0 <= dist.process_id < dist.num_processes,
+                 f"distributed.process_id={dist.process_id} must be in [0, distributed.num_processes="
+                 f"{dist.num_processes})")
+        _require(dist.num_processes == 1 or (dist.coordinator is not None and ":" in dist.coordinator),
+                 f"distributed.num_processes={dist.num_processes} needs distributed.coordinator=HOST:PORT "
+                 f"(process 0's address, the same for every process; or auto under Slurm / Open MPI)")
     _validate_sweep(cfg)
 
 

@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from ahpso_jax.run import checkpoint as checkpoint_lib  # noqa: E402
+from ahpso_jax.run import distributed  # noqa: E402
 from ahpso_jax import config as config_lib  # noqa: E402
 from ahpso_jax import sweep as sweep_lib  # noqa: E402
 from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
@@ -81,6 +82,9 @@ def run(cfg, run_dir: Path | None = None, resume: bool = False) -> dict:
     `Interrupted` after Ctrl-C, `NonFinite` on a NaN or inf (the last good checkpoint stays).
     """
     t_start = time.perf_counter()
+    distributed.initialize(cfg.distributed)  # several processes: every one runs this, process 0 writes
+    if not distributed.is_main():
+        return _train(cfg, Path(run_dir) if resume else None, resume, t_start)
     if resume:
         run_dir = Path(run_dir)
     else:
@@ -103,9 +107,17 @@ def run(cfg, run_dir: Path | None = None, resume: bool = False) -> dict:
     return summary
 
 
-def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
-    progress = Progress(enabled=cfg.progress)
+def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
+    """The run. In a multi-process run every process runs this; only process 0 (`main`) writes
+    files: the others get `run_dir` None (or, resuming, the run to read nothing from: process 0
+    reads the checkpoint and broadcasts it)."""
+    main = distributed.is_main()
+    progress = Progress(enabled=cfg.progress and main)
     trainer = make_train(cfg, progress=progress)
+    if distributed.multi_process() and trainer.num_rows % len(jax.devices()):
+        raise config_lib.ConfigError(
+            f"num_seeds={cfg.num_seeds} gives {trainer.num_rows} rows, which must be a multiple of the "
+            f"{len(jax.devices())} devices of the {jax.process_count()} processes (each process computes a shard)")
     keys = seed_keys(cfg)
     seeds = sweep_lib.row_seeds(cfg)  # one per row: the seeds, once per sweep setting
     swept = {k: v.tolist() for k, v in sweep_lib.row_values(cfg).items()}  # metrics.csv columns
@@ -120,24 +132,32 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
     compile_time = time.perf_counter() - t0
 
     history = History(trainer.num_iterations, n_segments, trainer.num_rows, trainer.steps_per_iteration)
+    checkpointing = chunk < n_segments  # checkpoint_every=0, or one chunk for the whole run: nothing to resume from
     checkpoints = None
-    if chunk < n_segments:  # checkpoint_every=0, or one chunk for the whole run: nothing to resume from
+    if checkpointing and main:
         checkpoints = checkpoint_lib.Checkpoints(run_dir / "checkpoints", cfg.keep_checkpoints,
                                                  checkpoint_lib.fingerprint(cfg))
     leaves, treedef = jax.tree.flatten(carry)
-    if resume and checkpoints is not None:
-        restored = checkpoints.restore_latest([np.asarray(x) for x in leaves])
-        if restored is not None:
-            segments_done, saved, history_state = restored
+    if resume and checkpointing:
+        layout = [np.zeros(x.shape, x.dtype) for x in leaves]
+        restored = checkpoints.restore_latest(layout) if main else None
+        # process 0 tells the others what it found: a segment count (-1: nothing) and the carry
+        found = int(distributed.broadcast(np.int32(-1 if restored is None else restored[0])))
+        if found >= 0:
+            segments_done, saved, history_state = restored if main else (found, layout, None)
+            saved = distributed.broadcast(saved)
             carry = jax.tree.unflatten(treedef, [jax.device_put(x, leaf.sharding) for x, leaf in zip(saved, leaves)])
-            history.load(history_state, segments_done)
-            print(f"resuming {run_dir} at segment {segments_done} of {n_segments}", file=sys.stderr)
-    metrics_csv = run_dir / "metrics.csv"
-    if history.iterations_done:  # the checkpoint's rows, and none written after it (the first chunk writes anew)
+            if main:
+                history.load(history_state, segments_done)
+                print(f"resuming {run_dir} at segment {segments_done} of {n_segments}", file=sys.stderr)
+            else:  # the others keep no metrics of the chunks before: only the count matters to them
+                history.segments_done = segments_done
+    metrics_csv = run_dir / "metrics.csv" if main else None
+    if history.iterations_done and main:  # the checkpoint's rows, and none after it (the first chunk writes anew)
         metrics, shared = history.columns()
         run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, swept=swept)
     log = None
-    if cfg.logger == "tensorboard":
+    if cfg.logger == "tensorboard" and main:
         from ahpso_jax.run.live_log import TensorBoardLog
 
         log = TensorBoardLog(run_dir, history.iterations_done)
@@ -152,24 +172,27 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
                 carry, chunk_metrics = run_chunk(carry, jnp.int32(history.segments_done))  # dispatched
                 if checkpoints is not None:
                     checkpoints.settle()  # the last chunk's checkpoint, finished while this one computes
-                chunk_metrics = jax.device_get(chunk_metrics)  # waits for the chunk
+                chunk_metrics = distributed.gather(chunk_metrics)  # waits for the chunk
                 segments = min(chunk, n_segments - history.segments_done)
                 history.record_times(progress.times)
                 history.segment_times[history.segments_done + segments - 1] = \
                     elapsed_before + time.perf_counter() - t_resumed
                 first, last = history.add(chunk_metrics, segments)
                 metrics, shared = history.columns()
-                run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, first, last, swept=swept)
+                if main:
+                    run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, first, last, swept=swept)
                 if log is not None:
                     steps = float(np.sum(shared["env_steps"][last - 1] - (shared["env_steps"][first - 1] if first else 0)))
                     log.write(metrics, shared, first, last, steps / max(time.perf_counter() - t_chunk, 1e-9))
-                _check_finite(history, first, last, trainer.params_of(carry.state), run_dir)
-                if checkpoints is not None:
-                    checkpoints.save(history.segments_done, [np.array(x) for x in jax.tree.leaves(carry)],
-                                     history.state())
-                if stop and history.segments_done < n_segments:
+                _check_finite(history, first, last, distributed.gather(trainer.params_of(carry.state)), run_dir)
+                if checkpointing:
+                    state = [np.array(x) for x in jax.tree.leaves(distributed.gather(carry))]
+                    if main:
+                        checkpoints.save(history.segments_done, state, history.state())
+                # process 0's Ctrl-C stops every process after the same chunk
+                if distributed.broadcast(np.int32(len(stop))) and history.segments_done < n_segments:
                     raise Interrupted(f"Ctrl-C after segment {history.segments_done} of {n_segments}")
-        final_returns = np.asarray(finish(carry, keys))
+        final_returns = np.asarray(distributed.gather(finish(carry, keys)))
     finally:
         progress.end()  # stops the watchdog thread too
         if log is not None:
@@ -178,13 +201,16 @@ def _train(cfg, run_dir: Path, resume: bool, t_start: float) -> dict:
             checkpoints.close()
     train_time = elapsed_before + time.perf_counter() - t_resumed
 
+    params = distributed.gather(trainer.params_of(carry.state))  # every process takes part in a gather
+    if not main:
+        return {"process_id": jax.process_index(), "final_return": [float(r) for r in final_returns.mean(axis=1)]}
     metrics, shared = history.columns()
     summary = _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time, train_time)
     run_dir_lib.plot_learning_curve(run_dir / "learning_curve.png", metrics["return_mean"], shared,
                                     title=f"{cfg.algo} on {cfg.env}")
     if summary.get("sweep"):
         sweep_lib.plot(run_dir / sweep_lib.PLOT_FILE, cfg, summary["sweep"])
-    run_dir_lib.save_params(run_dir / run_dir_lib.PARAMS_FILE, trainer.params_of(carry.state))
+    run_dir_lib.save_params(run_dir / run_dir_lib.PARAMS_FILE, params)
     summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
     run_dir_lib.write_summary(run_dir / "summary.json", summary)
     if checkpoints is not None:  # a complete run's result is its files; its checkpoints (DDPG: its buffers) go
@@ -202,7 +228,9 @@ def _check_finite(history: History, first: int, last: int, params, run_dir: Path
         raise NonFinite(f"non-finite parameters after iterations {first}-{last - 1}{_last_good(run_dir)}")
 
 
-def _last_good(run_dir: Path) -> str:
+def _last_good(run_dir: Path | None) -> str:
+    if run_dir is None:  # not process 0
+        return ""
     folder = run_dir / "checkpoints"
     saved = sorted(int(p.name) for p in folder.iterdir() if p.name.isdigit()) if folder.is_dir() else []
     return f"; the last good checkpoint is {folder / str(saved[-1])}" if saved else "; no checkpoint had been written"
@@ -237,6 +265,8 @@ def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time
         "segments_per_chunk": trainer.segments_per_chunk,
         "jax_version": jax.__version__,
         "device": str(jax.devices()[0].platform),
+        "devices": len(jax.devices()),  # the seed axis is sharded over those that divide the rows
+        "processes": jax.process_count(),
     }
     if config_lib.swept(cfg):
         summary["sweep"] = sweep_lib.summarize(cfg, final_returns)
@@ -262,13 +292,18 @@ def _parse(argv: list[str]):
         raise config_lib.ConfigError("resume= takes one run directory, e.g. resume=runs/my-run")
     others = [a for a in argv if not a.startswith("resume=")]
     config_lib.load(others)  # unknown keys and bad values fail as for a new run
-    changing = [a.split("=", 1)[0] for a in others if a.split("=", 1)[0] not in checkpoint_lib.RESUMABLE_KEYS]
+    changing = [a.split("=", 1)[0] for a in others
+                if a.split("=", 1)[0].split(".")[0] not in checkpoint_lib.RESUMABLE_KEYS]
     if changing:
         raise config_lib.ConfigError(
             f"resume= continues a run with its saved config; {', '.join(changing)} cannot be changed "
             f"(only {', '.join(checkpoint_lib.RESUMABLE_KEYS)} can)")
     run_dir = Path(resume[0])
-    cfg = OmegaConf.merge(run_dir_lib.reclaim(run_dir), OmegaConf.from_dotlist(others))
+    if config_lib.load(others).distributed.process_id != 0:  # process 0 takes the run over; the others read its config
+        saved = run_dir_lib.load_config(run_dir)
+    else:
+        saved = run_dir_lib.reclaim(run_dir)
+    cfg = OmegaConf.merge(saved, OmegaConf.from_dotlist(others))
     OmegaConf.set_readonly(cfg, True)
     return cfg, run_dir, True
 
@@ -294,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
     except NonFinite as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    if "process_id" in summary:  # not process 0, which writes the run directory and prints the result
+        print(f"process {summary['process_id']} of {cfg.distributed.num_processes}: done", file=sys.stderr)
+        return 0
     if "sweep" in summary:  # one line per setting
         for setting in summary["sweep"]["settings"]:
             lo, hi = setting["final_return_iqm_ci95"]

@@ -7,13 +7,14 @@ For `ppo` and `ahpso_ppo` on `cartpole` and `inverted_pendulum` (each env's
 default config and budget, configs/<env>.yaml), with 1, 8, 64 and 256 seeds, on
 one device and sharded over all host devices (one per core, as the CLI runs),
 one compiled program per run (`training.make_train(cfg).train`, the run as one
-call):
+call), each in a fresh process (`RUNS` says which counts run where, and the one
+budget cut):
 
 - real env steps per second of training (PPO's and the swarm's, all seeds);
 - time to threshold: the training seconds (after compile) until the mean
   training return across seeds first reaches 475 (cartpole) / 450
   (inverted_pendulum), from the progress reports;
-- peak resident memory of the process so far (`ru_maxrss`).
+- peak resident memory of the run's process (`ru_maxrss`).
 
 Then the sweep: a 3 x 3 grid (`sweep.ppo.lr`, `sweep.ppo.ent_coef`) x 8 seeds
 against 72 plain seeds, PPO on cartpole, all cores: both one program, timed
@@ -26,7 +27,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
+import os
 import resource
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -36,15 +41,35 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ahpso_jax import config, training  # noqa: E402
+from ahpso_jax.host_devices import FLAG  # noqa: E402
 from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 THRESHOLDS = {"cartpole": 475, "inverted_pendulum": 450}
 SEEDS = (1, 8, 64, 256)
+# (env, algo) -> (extra overrides, largest seed count on one device, largest on all cores). AHPSO-PPO
+# on the pendulum runs half its default budget (its 8-seed mean reaches 450 at ~27% of it) and
+# stops at 64 seeds: 8 seeds took 99 s of training, so 256 would take ~30 min.
+RUNS = {
+    ("cartpole", "ppo"): ([], 64, 256),
+    ("cartpole", "ahpso_ppo"): ([], 64, 256),
+    ("inverted_pendulum", "ppo"): ([], 8, 256),
+    ("inverted_pendulum", "ahpso_ppo"): (["total_timesteps=150000"], 8, 64),
+}
 SWEEP = ["sweep.ppo.lr=[3e-4,1e-3,3e-3]", "sweep.ppo.ent_coef=[0.0,0.01,0.03]"]
 
 
 def timed_run(overrides: list[str], one_device: bool) -> dict:
+    """`measure` in a fresh process (its own peak memory; one host device, or one per core)."""
+    env = dict(os.environ)
+    if one_device:
+        env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {FLAG}=1".strip()
+    out = subprocess.run([sys.executable, __file__, "--measure", json.dumps(overrides)], env=env, check=True,
+                         capture_output=True, text=True, timeout=3600)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def measure(overrides: list[str]) -> dict:
     """Compile and run one program; seconds, real env steps and the time the threshold was first reached."""
     cfg = config.load(overrides + ["progress=false"])
     reports = {}
@@ -54,8 +79,6 @@ def timed_run(overrides: list[str], one_device: bool) -> dict:
 
     trainer = training.make_train(cfg, progress=progress)
     keys = training.seed_keys(cfg)
-    if one_device:
-        keys = jax.device_put(keys, jax.devices()[0])
     t0 = time.perf_counter()
     compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
     compile_s = time.perf_counter() - t0
@@ -76,7 +99,7 @@ def timed_run(overrides: list[str], one_device: bool) -> dict:
         later = [k for k in sorted(reports) if k >= segment]
         to_threshold = reports[later[0]] - t0 if later else train_s
     return {"env": cfg.env, "algo": cfg.algo, "seeds": cfg.num_seeds, "rows": rows,
-            "devices": 1 if one_device else len(keys.sharding.device_set),
+            "devices": len(keys.sharding.device_set),
             "compile_s": round(compile_s, 2), "train_s": round(train_s, 2),
             "env_steps_per_s": round(real_steps / train_s), "s_to_threshold":
             None if to_threshold is None else round(to_threshold, 2),
@@ -115,17 +138,21 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="1 and 8 seeds only")
     ap.add_argument("--envs", default="cartpole,inverted_pendulum")
     ap.add_argument("--algos", default="ppo,ahpso_ppo")
+    ap.add_argument("--measure", help=argparse.SUPPRESS)  # one run, in this process (what timed_run calls)
     args = ap.parse_args()
-    seeds = SEEDS[:2] if args.quick else SEEDS
+    if args.measure:
+        print(json.dumps(measure(json.loads(args.measure))))
+        return
     rows = []
     t_all = time.perf_counter()
     for env in args.envs.split(","):
         for algo in args.algos.split(","):
-            for n in seeds:
+            extra, most_one_device, most_all = RUNS[(env, algo)]
+            for n in SEEDS[:2] if args.quick else SEEDS:
                 for one_device in (True, False):
-                    if n == 1 and not one_device:
+                    if (n == 1 and not one_device) or n > (most_one_device if one_device else most_all):
                         continue  # one seed runs on one device either way
-                    rows.append(timed_run([f"env={env}", f"algo={algo}", f"num_seeds={n}"], one_device))
+                    rows.append(timed_run([f"env={env}", f"algo={algo}", f"num_seeds={n}", *extra], one_device))
                     print(rows[-1], flush=True)
     # the sweep: 3 x 3 settings x 8 seeds against 72 seeds, the same program size
     sweep_rows = [timed_run(["env=cartpole", "algo=ppo", "num_seeds=72"], False),

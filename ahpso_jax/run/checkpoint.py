@@ -25,12 +25,13 @@ import shutil
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import orbax.checkpoint as ocp
 from omegaconf import OmegaConf
 
 # keys that cannot change a run's numbers: `resume=` accepts them, the fingerprint ignores them
-RESUMABLE_KEYS = ("progress", "logger")
+RESUMABLE_KEYS = ("progress", "logger", "distributed")
 MANIFEST = "sha256.json"  # our digests of the files orbax wrote, checked before orbax reads them
 
 
@@ -78,9 +79,14 @@ class Checkpoints:
         self._saving = None  # the step being written in the background
         # async: `save` returns once orbax has the arrays (~10 ms here, against ~50 ms for the
         # whole write of a pendulum run's state); the write overlaps the next chunk
+        # in a multi-process run only process 0 saves (the carry is gathered onto it): orbax must
+        # not wait for the others at its barriers
+        solo = ocp.options.MultiprocessingOptions(primary_host=0, active_processes={0}) \
+            if jax.process_count() > 1 else ocp.options.MultiprocessingOptions()
         self._manager = ocp.CheckpointManager(
             self.directory.absolute(),
-            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=True))
+            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=True,
+                                                 multiprocessing_options=solo))
 
     def save(self, segments_done: int, leaves: list, history_state: dict) -> None:
         meta = {"segments_done": segments_done, "fingerprint": self.fingerprint, "leaves": _layout(leaves)}
