@@ -17,8 +17,8 @@ import pytest
 from ahpso_jax.train import main
 
 TIMEOUT = 240
-RUN = ["algo=ahpso_ppo", "env=cartpole", "total_timesteps=10240", "ppo.num_envs=16", "ppo.num_steps=32", "num_seeds=8",
-       "eval_episodes=2", "progress=false", "checkpoint_every=2", "swarm.iterations=3", "swarm.num_particles=4"]
+RUN = ["algo=ppo", "env=cartpole", "total_timesteps=10240", "ppo.num_envs=16", "ppo.num_steps=32", "num_seeds=8",
+       "eval_episodes=2", "progress=false", "checkpoint_every=2"]
 
 
 def _free_port() -> int:

@@ -24,13 +24,20 @@ BUDGET = {  # one PPO iteration (one AHPSO-PPO cycle of 1 iteration, a 2-iterati
 def test_no_hang_across_seeds_and_depths(algo, tmp_path):
     runs = [[f"algo={algo}", "env=cartpole", f"num_seeds={n}", f"network.actor_hidden={actor}",
              f"network.critic_hidden={actor}", f"ddpg.actor_hidden={actor}", "ppo.num_envs=16", "ppo.num_steps=32",
-             "eval_episodes=1", "max_episode_steps=50", "progress=false", f"run_dir={tmp_path}/{n}-{i}",
-             *BUDGET[algo]]
-            for i, actor in enumerate(ACTORS) for n in SEEDS]
+             "eval_episodes=1", "max_episode_steps=50", "progress=false", *BUDGET[algo]]
+            for actor in ACTORS for n in SEEDS]
+    # the whole run as one program, as `make_train(cfg).train` (the CLI runs the same code in chunks;
+    # the hang was in the init, inside the program): seeds sharded over the CPU's devices as the CLI does
     driver = textwrap.dedent(f"""
-        from ahpso_jax.train import main
+        from ahpso_jax import host_devices
+        host_devices.split_cpu()
+        import jax, numpy as np
+        from ahpso_jax import config, training
         for args in {runs!r}:
-            assert main(args) == 0, args
+            cfg = config.load(args)
+            trainer = training.make_train(cfg)
+            _, metrics, final = jax.block_until_ready(jax.jit(trainer.train)(training.seed_keys(cfg)))
+            assert final.shape == (cfg.num_seeds, 1) and np.isfinite(np.asarray(final)).all(), args
             print("done", args[2], args[3], flush=True)
     """)
     try:

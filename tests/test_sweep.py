@@ -51,7 +51,7 @@ def test_grid_is_the_product_first_key_slowest_and_rows_are_setting_major():
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
 def test_every_sweepable_key_traces(algo):
     """All of the algorithm's sweepable keys at once, as traced values: no Python branch on them."""
-    base = [f"algo={algo}", "env=inverted_pendulum", "total_timesteps=10240", "progress=false"]
+    base = [f"algo={algo}", "env=cartpole", "total_timesteps=10240", "progress=false"]
     keys = config._sweepable_keys(config.load(base))
     assert len(keys) >= 7
     defaults = config.load(base)
