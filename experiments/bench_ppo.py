@@ -35,6 +35,7 @@ from ahpso_jax.train import compiler_options
 
 RESULTS = Path(__file__).parent / "results"
 PUREJAXRL_CARTPOLE = ["preset=purejaxrl_cartpole"]
+REPEATS = 3  # ours and PureJaxRL's same-work rows: the fastest of 3 runs of the compiled program, each
 OURS_ON_PUREJAXRL_BUDGET = PUREJAXRL_CARTPOLE + ["network.actor_hidden=[64]", "network.critic_hidden=[64]",
                                                 "ppo.clip_value=false"]
 
@@ -79,8 +80,9 @@ def raw_env_throughput(name: str, num_envs: int, steps: int = 2000, chunk: int =
     return num_envs * (steps // chunk) * chunk / (time.perf_counter() - t0)
 
 
-def time_training(overrides: list[str]) -> dict:
-    """Compile and run one training program in-process; time-to-threshold from its metrics."""
+def time_training(overrides: list[str], repeats: int = 1) -> dict:
+    """Compile and run one training program in-process (the fastest of `repeats` runs: this
+    machine's timings move by up to ~1.5x); time-to-threshold from its metrics."""
     cfg = config.load(["algo=ppo"] + overrides + ["progress=false"])
     times = {}
 
@@ -92,9 +94,15 @@ def time_training(overrides: list[str]) -> dict:
     t0 = time.perf_counter()
     compiled = jax.jit(trainer.train).lower(keys).compile(compiler_options())
     compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    _, metrics, final = jax.block_until_ready(compiled(keys))
-    train_s = time.perf_counter() - t0
+    best = None
+    for _ in range(repeats):
+        times.clear()
+        t0 = time.perf_counter()
+        _, metrics, final = jax.block_until_ready(compiled(keys))
+        train_s = time.perf_counter() - t0
+        if best is None or train_s < best[0]:
+            best = (train_s, t0, dict(times))
+    train_s, t0, times = best
     steps = trainer.num_iterations * trainer.steps_per_iteration
     return {"config": overrides, "compile_s": compile_s, "train_s": train_s,
             "env_steps_per_s": steps * cfg.num_seeds / train_s, "env_steps_per_seed": steps,
@@ -129,7 +137,8 @@ def shell_time(args: list[str]) -> tuple[float, dict]:
 def purejaxrl_anchor(folder: str, python: str, seeds: int) -> dict:
     """PureJaxRL's own ppo.py, unchanged, timed by `purejaxrl_anchor.py` in a subprocess (its own venv if given)."""
     script = Path(__file__).parent / "purejaxrl_anchor.py"
-    out = subprocess.run([python, str(script), folder, "--seeds", str(seeds)], check=True, capture_output=True,
+    out = subprocess.run([python, str(script), folder, "--seeds", str(seeds), "--repeats", str(REPEATS)], check=True,
+                         capture_output=True,
                          text=True, timeout=900)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -149,13 +158,13 @@ def main() -> None:
         "cartpole_mjx@256": raw_env_throughput("cartpole_mjx", 256),
         "inverted_pendulum@256": raw_env_throughput("inverted_pendulum", 256),
     }
-    pj = time_training(["env=cartpole"] + PUREJAXRL_CARTPOLE)
+    pj = time_training(["env=cartpole"] + PUREJAXRL_CARTPOLE, repeats=REPEATS)
     out["purejaxrl_config_cartpole"] = {k: pj[k] for k in ("compile_s", "train_s", "env_steps_per_s", "final_return")}
     out["purejaxrl_config_cartpole"]["ratio_to_raw_env@4"] = pj["env_steps_per_s"] / out["raw_env_steps_per_s"]["cartpole@4"]
-    pj8 = time_training(["env=cartpole", "num_seeds=8"] + PUREJAXRL_CARTPOLE)
+    pj8 = time_training(["env=cartpole", "num_seeds=8"] + PUREJAXRL_CARTPOLE, repeats=REPEATS)
     out["purejaxrl_config_cartpole_8_seeds"] = {k: pj8[k] for k in ("compile_s", "train_s", "env_steps_per_s")}
     out["purejaxrl_config_cartpole_8_seeds"]["train_s_ratio_to_1_seed"] = pj8["train_s"] / pj["train_s"]
-    ours = time_training(["env=cartpole"] + OURS_ON_PUREJAXRL_BUDGET)
+    ours = time_training(["env=cartpole"] + OURS_ON_PUREJAXRL_BUDGET, repeats=REPEATS)
     out["ours_1x64_on_purejaxrl_budget"] = {k: ours[k] for k in ("compile_s", "train_s", "env_steps_per_s",
                                                                  "final_return")}
     if args.purejaxrl:
@@ -214,7 +223,9 @@ def render(out: dict) -> str:
                   f"{f(a1['train_s'])} |",
                   f"| PureJaxRL's own ppo.py: train, 8 seeds vmapped (s) | {f(a8['train_s'])} |",
                   f"| our train throughput / PureJaxRL's, 1 seed | {a1['train_s'] / pj['train_s']:.2f}x |"]
-    lines += [
+    lines += ["", f"Train times in this table: the fastest of {REPEATS} runs of the compiled program, for ours and "
+              "PureJaxRL's alike (this machine's runs move by up to ~1.5x). A PureJaxRL run with 8 seeds "
+              "vmaps them on one device (its code); ours shard them over the host devices.",
               "", "| run | threshold | env steps to it | train s to it | compile s | train s | final return |",
               "|---|---|---|---|---|---|---|"]
     for label, r in out["time_to_threshold"].items():

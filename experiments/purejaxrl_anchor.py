@@ -30,6 +30,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("folder", help="the purejaxrl/ folder of a PureJaxRL snapshot (holds ppo.py and wrappers.py)")
     ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--repeats", type=int, default=1, help="runs of the compiled program; the fastest is reported")
     args = ap.parse_args()
     sys.path.insert(0, args.folder)
     from ppo import make_train  # noqa: E402  (PureJaxRL's, from the snapshot)
@@ -41,14 +42,17 @@ def main() -> None:
     t0 = time.perf_counter()
     compiled = fn.lower(keys).compile()
     compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(compiled(keys))
-    train_s = time.perf_counter() - t0
+    runs = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(compiled(keys))
+        runs.append(time.perf_counter() - t0)
+    train_s = min(runs)
     m = out["metrics"]
     ended, ret = np.asarray(m["returned_episode"]), np.asarray(m["returned_episode_returns"])
     axis = (-3, -2, -1)  # [..., updates, steps, envs] -> the last 10 updates
     last = (ret[..., -10:, :, :] * ended[..., -10:, :, :]).sum(axis) / np.maximum(ended[..., -10:, :, :].sum(axis), 1)
-    print(json.dumps({"compile_s": compile_s, "train_s": train_s, "seeds": args.seeds,
+    print(json.dumps({"compile_s": compile_s, "train_s": train_s, "train_s_runs": runs, "seeds": args.seeds,
                       "final_training_return": np.atleast_1d(last).tolist(), "jax": jax.__version__}))
 
 
