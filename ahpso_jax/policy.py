@@ -39,7 +39,8 @@ def evaluate_run(run_dir, episodes: int = 32, seed: int = 0, **env_options) -> n
 
 
 def load_policy(run_dir, seed_index: int = 0):
-    """Return `policy(obs) -> action` for seed number `seed_index` of a run.
+    """Return `policy(obs) -> action` for seed number `seed_index` of a run (of a sweep: row
+    `seed_index`, i.e. setting `seed_index // num_seeds`, seed `seed_index % num_seeds`).
 
     Deterministic (argmax for discrete actions, the Gaussian mean for continuous
     ones), in the environment's own units: an `int` for `cartpole` and
@@ -52,7 +53,7 @@ def load_policy(run_dir, seed_index: int = 0):
     actor = make_policy_actor(env, cfg)
     num_seeds = jax.tree.leaves(params)[0].shape[0]
     if not 0 <= seed_index < num_seeds:
-        raise ValueError(f"seed_index={seed_index} out of range; this run has {num_seeds} seed(s)")
+        raise ValueError(f"seed_index={seed_index} out of range; this run has {num_seeds} seed(s) (rows, for a sweep)")
     params = jax.tree.map(lambda x: np.asarray(x[seed_index]), params)
     act = jax.jit(lambda obs: networks.mode(actor.apply(params, obs), env.discrete))
 

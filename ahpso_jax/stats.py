@@ -14,8 +14,7 @@ pointwise (marginal) 95% CI, not a band for the whole curve.
 Reproducible: rliable 1.2.0 draws its resamples from NumPy's global RNG
 (`StratifiedBootstrap.update_indices` calls `np.random.choice`) whatever
 `random_state` says, so `iqm_ci` seeds that RNG for the call and restores its
-state afterwards. Needs the `stats` extra (`pip install -e .[stats]`); the
-trainer itself does not.
+state afterwards. rliable is a core dependency: a sweep's summary uses it.
 """
 
 from __future__ import annotations
