@@ -1,6 +1,12 @@
 """Regression: 4+ vmapped seeds with a 64x64 layer hung for good (jaxlib 0.10's batched QR; see
 `networks.orthogonal`). Every algo x an actor of one and two hidden layers x 1, 3, 4 and 8 seeds,
-tiny budgets, each algo's runs in a subprocess under a timeout, so a hang fails instead of stalling CI.
+each algo's runs in a subprocess under a timeout, so a hang fails instead of stalling CI.
+
+The hang was in the program's initialisation (the seeds' orthogonal QRs): every combination runs
+the trainer's `init` program (params, optimiser, envs, for all seeds at once, sharded as the CLI
+shards them), and the configuration of the report (two layers, 8 seeds) then trains as a whole
+program with a tiny budget. (Training all 24 as whole programs cost 24 compiles, ~7 minutes of CPU
+a suite, for the same init code.)
 """
 
 import subprocess
@@ -26,8 +32,7 @@ def test_no_hang_across_seeds_and_depths(algo, tmp_path):
              f"network.critic_hidden={actor}", f"ddpg.actor_hidden={actor}", "ppo.num_envs=16", "ppo.num_steps=32",
              "eval_episodes=1", "max_episode_steps=50", "progress=false", *BUDGET[algo]]
             for actor in ACTORS for n in SEEDS]
-    # the whole run as one program, as `make_train(cfg).train` (the CLI runs the same code in chunks;
-    # the hang was in the init, inside the program): seeds sharded over the CPU's devices as the CLI does
+    # seeds sharded over the CPU's devices as the CLI does
     driver = textwrap.dedent(f"""
         from ahpso_jax import host_devices
         host_devices.split_cpu()
@@ -36,9 +41,14 @@ def test_no_hang_across_seeds_and_depths(algo, tmp_path):
         for args in {runs!r}:
             cfg = config.load(args)
             trainer = training.make_train(cfg)
-            _, metrics, final = jax.block_until_ready(jax.jit(trainer.train)(training.seed_keys(cfg)))
-            assert final.shape == (cfg.num_seeds, 1) and np.isfinite(np.asarray(final)).all(), args
-            print("done", args[2], args[3], flush=True)
+            carry = jax.block_until_ready(jax.jit(trainer.init)(training.seed_keys(cfg)))
+            assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(trainer.params_of(carry.state)))
+            print("init done", args[2], args[3], flush=True)
+        cfg = config.load({runs[-1]!r})  # two layers, 8 seeds: the whole run as one program
+        trainer = training.make_train(cfg)
+        _, metrics, final = jax.block_until_ready(jax.jit(trainer.train)(training.seed_keys(cfg)))
+        assert final.shape == (8, 1) and np.isfinite(np.asarray(final)).all()
+        print("train done", flush=True)
     """)
     try:
         result = subprocess.run([sys.executable, "-c", driver], cwd=ROOT, capture_output=True, text=True,
@@ -46,4 +56,4 @@ def test_no_hang_across_seeds_and_depths(algo, tmp_path):
     except subprocess.TimeoutExpired as err:
         pytest.fail(f"{algo}: hung; finished before the hang:\n{err.stdout}")
     assert result.returncode == 0, result.stderr[-3000:]
-    assert result.stdout.count("done") == len(runs)
+    assert result.stdout.count("init done") == len(runs) and "train done" in result.stdout
