@@ -10,10 +10,14 @@ import pytest
 # variables), compiles each once. Programs with a host callback (the training chunks, which report
 # progress) are not cached by JAX; their init and final-evaluation programs are.
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import atexit
+    import shutil
     import tempfile
 
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="ahpso-jax-xla-cache-")
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+    # the process that made it (pytest's controller; its workers inherit the variable) removes it
+    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 from ahpso_jax import host_devices  # noqa: E402
 
