@@ -291,7 +291,7 @@ def _parse(argv: list[str]):
     if len(resume) > 1 or not resume[0]:
         raise config_lib.ConfigError("resume= takes one run directory, e.g. resume=runs/my-run")
     others = [a for a in argv if not a.startswith("resume=")]
-    config_lib.load(others)  # unknown keys and bad values fail as for a new run
+    overrides = config_lib.load(others)  # unknown keys and bad values fail as for a new run
     changing = [a.split("=", 1)[0] for a in others
                 if a.split("=", 1)[0].split(".")[0] not in checkpoint_lib.RESUMABLE_KEYS]
     if changing:
@@ -299,7 +299,7 @@ def _parse(argv: list[str]):
             f"resume= continues a run with its saved config; {', '.join(changing)} cannot be changed "
             f"(only {', '.join(checkpoint_lib.RESUMABLE_KEYS)} can)")
     run_dir = Path(resume[0])
-    if config_lib.load(others).distributed.process_id != 0:  # process 0 takes the run over; the others read its config
+    if overrides.distributed.process_id != 0:  # process 0 takes the run over; the others read its config
         saved = run_dir_lib.load_config(run_dir)
     else:
         saved = run_dir_lib.reclaim(run_dir)

@@ -61,17 +61,17 @@ def split(num_seeds: int) -> dict:
         keys = training.seed_keys(cfg)
         compiled = jax.jit(trainer.train).lower(keys).compile(training.compiler_options())
         jax.block_until_ready(compiled(keys))
-        programs.append((epochs, cfg, compiled, keys))
+        programs.append((epochs, cfg, compiled, keys, trainer.env))
     times = {epochs: [] for epochs in EPOCHS}
     for _ in range(REPEATS[num_seeds]):
-        for epochs, _, compiled, keys in programs:
+        for epochs, _, compiled, keys, _ in programs:
             t0 = time.perf_counter()
             jax.block_until_ready(compiled(keys))
             times[epochs].append(time.perf_counter() - t0)
     fastest = {e: 1e3 * min(ts) / ITERATIONS for e, ts in times.items()}
     slope, intercept = np.polyfit(list(EPOCHS), [fastest[e] for e in EPOCHS], 1)
-    cfg4 = next(cfg for e, cfg, _, _ in programs if e == 4)
-    flops = num_seeds * update_flops(cfg4, 4, 2)
+    cfg4, env = next((cfg, env) for e, cfg, _, _, env in programs if e == 4)
+    flops = num_seeds * update_flops(cfg4, env.obs_size, env.num_actions)
     return {"seeds": num_seeds, "repeats": REPEATS[num_seeds], "ms_per_iteration_fastest": fastest,
             "ms_per_iteration_median": {e: 1e3 * float(np.median(ts)) / ITERATIONS for e, ts in times.items()},
             "ms_per_epoch": slope, "ms_rest_of_iteration": intercept,
