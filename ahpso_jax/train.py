@@ -20,23 +20,20 @@ import sys
 import time
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
+import numpy as np
+from omegaconf import OmegaConf
+
 from ahpso_jax import host_devices
-
-host_devices.split_cpu()  # before JAX creates its CPU backend: one device per core for sharded seeds
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-from omegaconf import OmegaConf  # noqa: E402
-
-from ahpso_jax.run import checkpoint as checkpoint_lib  # noqa: E402
-from ahpso_jax.run import distributed  # noqa: E402
-from ahpso_jax import config as config_lib  # noqa: E402
-from ahpso_jax import sweep as sweep_lib  # noqa: E402
-from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
-from ahpso_jax.run.history import History  # noqa: E402
-from ahpso_jax.run.progress import Progress  # noqa: E402
-from ahpso_jax.training import compiler_options, make_train, seed_keys  # noqa: E402
+from ahpso_jax.run import checkpoint as checkpoint_lib
+from ahpso_jax.run import distributed
+from ahpso_jax import config as config_lib
+from ahpso_jax import sweep as sweep_lib
+from ahpso_jax.run import run_dir as run_dir_lib
+from ahpso_jax.run.history import History
+from ahpso_jax.run.progress import Progress
+from ahpso_jax.training import compiler_options, make_train, seed_keys
 
 # metrics whose NaN or inf stops a run (DDPG's losses are NaN by design during its warm-up;
 # its parameters are checked instead)
@@ -315,6 +312,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         cfg, run_dir, resume = _parse(argv)
+        # JAX has not started yet (nothing above touches a device): the devices and threads for these rows
+        one_process = cfg.distributed.coordinator is None and cfg.distributed.num_processes == 1
+        host_devices.split_cpu(len(sweep_lib.row_seeds(cfg)) if one_process else None)
         summary = run(cfg, run_dir, resume=resume)
     except config_lib.ConfigError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -29,9 +30,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ahpso_jax import config, envs, training
+from ahpso_jax import config, envs, host_devices, training
+from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.run.run_dir import forward_fill
-from ahpso_jax.train import compiler_options
+from ahpso_jax.training import compiler_options
 
 RESULTS = Path(__file__).parent / "results"
 PUREJAXRL_CARTPOLE = ["preset=purejaxrl_cartpole"]
@@ -81,9 +83,25 @@ def raw_env_throughput(name: str, num_envs: int, steps: int = 2000, chunk: int =
 
 
 def time_training(overrides: list[str], repeats: int = 1) -> dict:
-    """Compile and run one training program in-process (the fastest of `repeats` runs: this
-    machine's timings move by up to ~1.5x); time-to-threshold from its metrics."""
+    """Compile and run one training program (the fastest of `repeats` runs: this machine's timings
+    move by up to ~1.5x); time-to-threshold from its metrics.
+
+    Each program runs in a child process whose CPU is set up as the CLI sets it for the same rows
+    (`host_devices.split_cpu(rows)`: one device per core for sharded seeds, one device and one
+    worker thread for a single seed), since that is set once per process, before JAX starts.
+    """
+    out = subprocess.run([sys.executable, __file__, "--time-one", json.dumps(overrides), "--repeats", str(repeats)],
+                         check=True, capture_output=True, text=True, timeout=1800)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result["return_mean"] = np.asarray(result["return_mean"], float)
+    result["report_times"] = {int(k): v for k, v in result["report_times"].items()}
+    return result
+
+
+def _time_here(overrides: list[str], repeats: int) -> dict:
+    """`time_training`'s child: set up the CPU for the config's rows, then compile and time it."""
     cfg = config.load(["algo=ppo"] + overrides + ["progress=false"])
+    host_devices.split_cpu(len(sweep_lib.row_seeds(cfg)))
     times = {}
 
     def progress(i, *_):
@@ -107,8 +125,9 @@ def time_training(overrides: list[str], repeats: int = 1) -> dict:
     return {"config": overrides, "compile_s": compile_s, "train_s": train_s,
             "env_steps_per_s": steps * cfg.num_seeds / train_s, "env_steps_per_seed": steps,
             "final_return": np.asarray(final).mean(axis=1).tolist(),
-            "return_mean": np.asarray(metrics["return_mean"]), "report_times": times, "start": t0,
-            "steps_per_iteration": trainer.steps_per_iteration}
+            "return_mean": np.asarray(metrics["return_mean"]).tolist(), "report_times": times, "start": t0,
+            "steps_per_iteration": trainer.steps_per_iteration, "devices": len(jax.devices()),
+            "cpu_threads": os.environ.get("PJRT_NPROC", "XLA's default")}
 
 
 def first_pass(result: dict, threshold: float):
@@ -134,12 +153,17 @@ def shell_time(args: list[str]) -> tuple[float, dict]:
         return wall, json.loads((Path(tmp) / "run" / "summary.json").read_text())
 
 
-def purejaxrl_anchor(folder: str, python: str, seeds: int) -> dict:
-    """PureJaxRL's own ppo.py, unchanged, timed by `purejaxrl_anchor.py` in a subprocess (its own venv if given)."""
+def purejaxrl_anchor(folder: str, python: str, seeds: int, threads: int | None = None) -> dict:
+    """PureJaxRL's own ppo.py, unchanged, timed by `purejaxrl_anchor.py` in a subprocess (its own venv if given).
+
+    `threads`: XLA:CPU's intra-op pool size (`PJRT_NPROC`); None leaves XLA's default, as a user runs it.
+    """
     script = Path(__file__).parent / "purejaxrl_anchor.py"
+    env = {k: v for k, v in os.environ.items() if k not in host_devices.THREADS}
+    if threads is not None:
+        env["PJRT_NPROC"] = str(threads)
     out = subprocess.run([python, str(script), folder, "--seeds", str(seeds), "--repeats", str(REPEATS)], check=True,
-                         capture_output=True,
-                         text=True, timeout=900)
+                         capture_output=True, env=env, text=True, timeout=900)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -148,7 +172,12 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--purejaxrl", help="the purejaxrl/ folder of a PureJaxRL snapshot: time its ppo.py too")
     ap.add_argument("--purejaxrl-python", default=sys.executable, help="interpreter with distrax, gymnax, brax")
+    ap.add_argument("--time-one", help=argparse.SUPPRESS)  # time_training's child: a JSON list of overrides
+    ap.add_argument("--repeats", type=int, default=1, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.time_one:
+        print(json.dumps(_time_here(json.loads(args.time_one), args.repeats), default=float))
+        return
     out = {"device": f"{jax.devices()[0].device_kind} ({jax.default_backend()}), {platform.processor() or platform.machine()}",
            "jax": jax.__version__}
 
@@ -170,6 +199,9 @@ def main() -> None:
     if args.purejaxrl:
         out["purejaxrl_itself"] = {f"{n}_seeds": purejaxrl_anchor(args.purejaxrl, args.purejaxrl_python, n)
                                    for n in (1, 8)}
+        # the same one-thread pool our CLI gives a single seed (host_devices.py): the same-setting anchor
+        out["purejaxrl_itself"]["1_seeds_one_thread"] = purejaxrl_anchor(args.purejaxrl, args.purejaxrl_python, 1,
+                                                                         threads=1)
 
     solve = {}
     for label, overrides, threshold in [
@@ -223,9 +255,17 @@ def render(out: dict) -> str:
                   f"{f(a1['train_s'])} |",
                   f"| PureJaxRL's own ppo.py: train, 8 seeds vmapped (s) | {f(a8['train_s'])} |",
                   f"| our train throughput / PureJaxRL's, 1 seed | {a1['train_s'] / pj['train_s']:.2f}x |"]
+        if "1_seeds_one_thread" in out["purejaxrl_itself"]:
+            a1t = out["purejaxrl_itself"]["1_seeds_one_thread"]
+            lines += [f"| PureJaxRL's own ppo.py with `PJRT_NPROC=1` (the pool ours runs one seed on): train, 1 seed (s) "
+                      f"| {f(a1t['train_s'])} |",
+                      f"| our train throughput / PureJaxRL's, both on one thread, 1 seed | "
+                      f"{a1t['train_s'] / pj['train_s']:.2f}x |"]
     lines += ["", f"Train times in this table: the fastest of {REPEATS} runs of the compiled program, for ours and "
-              "PureJaxRL's alike (this machine's runs move by up to ~1.5x). A PureJaxRL run with 8 seeds "
-              "vmaps them on one device (its code); ours shard them over the host devices.",
+              "PureJaxRL's alike (this machine's runs move by up to ~1.5x). Ours run as the CLI runs them "
+              "(`host_devices.py`): one seed on one device with a one-thread XLA pool, 8 seeds sharded over one "
+              "device per core. PureJaxRL's rows run its code as a user does (XLA's default pool; 8 seeds vmapped "
+              "on one device), and once more with `PJRT_NPROC=1` for the same-setting ratio.",
               "", "| run | threshold | env steps to it | train s to it | compile s | train s | final return |",
               "|---|---|---|---|---|---|---|"]
     for label, r in out["time_to_threshold"].items():

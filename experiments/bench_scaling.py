@@ -35,7 +35,11 @@ import sys
 import time
 from pathlib import Path
 
-from ahpso_jax.train import compiler_options  # sets one host device per core (host_devices.split_cpu)
+from ahpso_jax import host_devices
+
+host_devices.split_cpu()  # before JAX starts: one host device per core, for the sharded seeds
+
+from ahpso_jax.training import compiler_options  # noqa: E402
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

@@ -9,7 +9,9 @@ Each program is compiled once, then the programs of a seed count run in turns, 3
 is less often disturbed). The slope over epochs is the cost of one epoch; the intercept is the rest
 of an iteration. The update's FLOPs are counted from the layer sizes (forward 2mkn per dense layer,
 backward twice that, less the input gradient of the first layer, which autodiff does not compute).
-8 seeds are sharded over the host's devices, as the CLI runs them.
+Each seed count runs in its own child process, with the CPU set up as the CLI sets it for that many
+seeds (`host_devices.split_cpu(rows)`): 1 seed on one device with a one-thread XLA pool, 8 seeds
+sharded over one device per core.
 
 Prints a table and saves experiments/results/ppo_time_split.{json,md}.
 """
@@ -18,6 +20,8 @@ from __future__ import annotations
 
 import json
 import platform
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -80,16 +84,30 @@ def split(num_seeds: int) -> dict:
             "minibatch_step_us": 1e3 * slope / cfg4.ppo.num_minibatches}
 
 
+def split_in_child(num_seeds: int) -> dict:
+    """`split(num_seeds)` in a child process set up as the CLI would be for `num_seeds` rows."""
+    out = subprocess.run([sys.executable, __file__, "--split", str(num_seeds)], check=True, capture_output=True,
+                         text=True, timeout=1800)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    for k in ("ms_per_iteration_fastest", "ms_per_iteration_median"):  # JSON made the epoch counts strings
+        result[k] = {int(e): v for e, v in result[k].items()}
+    return result
+
+
 def main() -> None:
-    host_devices.split_cpu()
+    if len(sys.argv) == 3 and sys.argv[1] == "--split":  # the child: set up the CPU, then measure
+        host_devices.split_cpu(int(sys.argv[2]))
+        print(json.dumps(split(int(sys.argv[2])), default=float))
+        return
     out = {"device": f"{jax.devices()[0].device_kind} ({jax.default_backend()}), {platform.processor() or platform.machine()}",
-           "jax": jax.__version__, "iterations": ITERATIONS, "splits": [split(n) for n in sorted(REPEATS)]}
+           "jax": jax.__version__, "iterations": ITERATIONS, "splits": [split_in_child(n) for n in sorted(REPEATS)]}
     one, eight = out["splits"]
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "ppo_time_split.json").write_text(json.dumps(out, indent=2) + "\n")
     lines = [f"# Where PPO's time goes: PureJaxRL's work ({out['device']}, jax {out['jax']})", "",
              f"{ITERATIONS} iterations of 512 env steps a seed; the fastest of the interleaved runs (median in "
-             "brackets); 8 seeds sharded over the host's devices.", "",
+             "brackets); 1 seed on one device with a one-thread XLA pool, 8 seeds sharded over one device per core, "
+             "as the CLI runs them.", "",
              "| update epochs | ms per iteration, 1 seed | ms per iteration, 8 seeds | 8 seeds / 1 seed |",
              "|---|---|---|---|"]
     for e in EPOCHS:

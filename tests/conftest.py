@@ -21,18 +21,27 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 
 from ahpso_jax import host_devices  # noqa: E402
 
-host_devices.split_cpu()  # as the CLI does: in-process runs shard their seeds over one device per core
+# the CPU settings as the user left them: the CLI subprocesses get these back, so that each sets
+# up its own CPU for its seed rows (host_devices.split_cpu(rows)), as it does for a user
+_USER_CPU_ENV = {k: os.environ.get(k) for k in ("XLA_FLAGS",) + host_devices.THREADS}
+host_devices.split_cpu()  # in-process runs shard their seeds over one device per core
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli_env() -> dict:
+    """The environment for a CLI subprocess: this one's, with the CPU settings as the user left them."""
+    env = {k: v for k, v in os.environ.items() if k not in _USER_CPU_ENV}
+    env.update({k: v for k, v in _USER_CPU_ENV.items() if v is not None})
+    return env
 
 
 def run_cli(args, cwd, timeout=600):
     """Run `python -m ahpso_jax.train` in a subprocess; returns CompletedProcess."""
     import subprocess
 
-    env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "ahpso_jax.train", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "ahpso_jax.train", *args], cwd=cwd, env=cli_env(),
+                          capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture

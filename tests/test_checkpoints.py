@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import run_cli
+from conftest import cli_env, run_cli
 
 pytestmark = pytest.mark.xdist_group("checkpoints")  # one worker: the tests share the uninterrupted runs
 TIMEOUT = 300
@@ -36,7 +36,7 @@ def args_of(algo):
 
 def launch(args, cwd):
     return subprocess.Popen([sys.executable, "-m", "ahpso_jax.train", *args], cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+                            stderr=subprocess.PIPE, text=True, env=cli_env())
 
 
 def checkpoints(run: Path) -> list[int]:

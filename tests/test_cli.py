@@ -165,12 +165,12 @@ def test_parallel_launches_get_their_own_run_dirs(tmp_path):
     import subprocess
     import sys
 
-    from conftest import ROOT
+    from conftest import ROOT, cli_env
 
     def launch(*args):
         return subprocess.Popen([sys.executable, "-m", "ahpso_jax.train", *TINY, "progress=false", *args], cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                env={**os.environ, "PYTHONPATH": str(ROOT)})
+                                env={**cli_env(), "PYTHONPATH": str(ROOT)})
 
     procs = [launch("seed=0"), launch("seed=0")]
     outs = [p.communicate(timeout=300) for p in procs]
