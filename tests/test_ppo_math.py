@@ -89,6 +89,34 @@ def test_pairwise_dot_actor_equals_the_matmul_actor_per_particle():
             np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-6)
 
 
+def test_dense_dot_gradients_equal_the_plain_dots():
+    """`dense_dot`'s custom weight gradient (x^T copied out, then a plain matmul) and its input gradient
+    are autodiff's of the plain dot: for rows, for [T, envs] batches, and vmapped over seeds."""
+    import jax
+
+    plain = networks.Actor(hidden=(64, 64), num_actions=2, dot_general=jax.lax.dot_general)
+    ours = plain.clone(dot_general=networks.dense_dot)
+    params = plain.init(jax.random.PRNGKey(0), jnp.zeros(4))
+    for shape in ((128, 4), (8, 16, 4)):
+        obs = jax.random.normal(jax.random.PRNGKey(1), shape)
+        weights = jax.random.normal(jax.random.PRNGKey(2), shape[:-1] + (2,))
+
+        def loss(actor, params, obs):
+            return jnp.sum(jnp.tanh(actor.apply(params, obs)) * weights)
+
+        for argnum in (0, 1):  # the params' gradient, then the input's
+            want = jax.grad(lambda *a: loss(plain, *a), argnum)(params, obs)
+            got = jax.grad(lambda *a: loss(ours, *a), argnum)(params, obs)
+            for w, g in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
+                np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
+    seeds = jax.vmap(lambda k: plain.init(k, jnp.zeros(4)))(jax.random.split(jax.random.PRNGKey(3), 3))
+    obs = jax.random.normal(jax.random.PRNGKey(4), (3, 32, 4))
+    per_seed = lambda actor: jax.vmap(jax.grad(lambda p, o: jnp.sum(actor.apply(p, o) ** 2)))(seeds, obs)
+    for w, g in zip(jax.tree.leaves(per_seed(plain)), jax.tree.leaves(per_seed(ours))):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
+    assert any(np.abs(np.asarray(g)).max() > 1e-3 for g in jax.tree.leaves(per_seed(ours)))  # not all zeros
+
+
 def test_value_loss_unclipped_is_eq5_and_clipped_is_purejaxrls():
     value, old, target = jnp.array([1.0, 0.0, 2.0]), jnp.array([0.5, 0.5, 0.5]), jnp.array([0.0, 1.0, 3.0])
     assert float(ppo.value_loss(value, old, target, 0.2, False)) == (1 + 1 + 1) / 3

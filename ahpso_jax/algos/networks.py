@@ -42,6 +42,42 @@ def pairwise_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_
     return terms[..., 0, :]
 
 
+@jax.custom_vjp
+def _matmul(x, kernel):
+    return x @ kernel
+
+
+def _matmul_fwd(x, kernel):
+    return x @ kernel, (x, kernel)
+
+
+def _matmul_bwd(residuals, dy):
+    x, kernel = residuals
+    rows_x = x.reshape(-1, x.shape[-1])
+    # materialised x^T: an optimisation barrier keeps XLA from folding the transpose back into the dot
+    d_kernel = jax.lax.optimization_barrier(rows_x.T) @ dy.reshape(-1, dy.shape[-1])
+    return dy @ kernel.T, d_kernel
+
+
+_matmul.defvjp(_matmul_fwd, _matmul_bwd)
+
+
+def dense_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
+    """`x @ kernel` for the trained networks' Dense layers, with a weight gradient XLA:CPU runs fast.
+
+    Autodiff writes a Dense layer's weight gradient as x^T dy, one dot contracting both operands'
+    leading (row) axis. XLA:CPU leaves that dot to Eigen rather than YNNPACK, and at PPO's sizes it
+    ran at 2-55 GFLOP/s: PureJaxRL's 64 x 64 and 64 x 2 weight gradients took ~50 of an update
+    step's ~200 us (profiled, `jax.profiler`). Here the backward pass copies x^T out first and
+    multiplies it by dy as a plain [k, rows] x [rows, n] matmul, which YNNPACK runs: that update
+    step 108 -> 94 us (one thread, side by side). Same values up to float summation order (~1e-7).
+    The forward pass is the plain dot.
+    """
+    (lhs_contract, rhs_contract), batch = dimension_numbers
+    assert lhs_contract == (lhs.ndim - 1,) and rhs_contract == (0,) and batch == ((), ()), dimension_numbers
+    return _matmul(lhs, rhs)
+
+
 def orthogonal(scale: float):
     """Flax's orthogonal initializer, computed one matrix at a time under `jax.vmap`.
 
@@ -66,7 +102,7 @@ def orthogonal(scale: float):
     return init
 
 
-def _dense(features: int, scale: float, dot_general=jax.lax.dot_general) -> nn.Dense:
+def _dense(features: int, scale: float, dot_general=dense_dot) -> nn.Dense:
     return nn.Dense(features, kernel_init=orthogonal(scale), bias_init=nn.initializers.zeros,
                     dot_general=dot_general)
 
@@ -74,7 +110,7 @@ def _dense(features: int, scale: float, dot_general=jax.lax.dot_general) -> nn.D
 class Actor(nn.Module):
     """Returns logits (discrete) or (mean, log_std) (continuous).
 
-    `dot_general`: the layers' matmul; the swarm's evaluation uses `pairwise_dot`.
+    `dot_general`: the layers' matmul (`dense_dot`); the swarm's evaluation uses `pairwise_dot`.
     """
 
     hidden: Sequence[int]
@@ -83,7 +119,7 @@ class Actor(nn.Module):
     action_low: float = -1.0
     action_high: float = 1.0
     init_log_std: float = 0.0
-    dot_general: Callable = jax.lax.dot_general
+    dot_general: Callable = dense_dot
 
     @nn.compact
     def __call__(self, obs):
