@@ -37,7 +37,8 @@ from ahpso_jax.algos import ddpg, hybrid, networks, ppo
 from ahpso_jax.algos.evaluation import make_evaluate
 
 
-PROGRESS_REPORTS = 256
+PROGRESS_REPORTS = 256  # at most, a run; a run sharded over devices: SHARDED_PROGRESS_REPORTS
+SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices, a synchronisation of ~5 ms
 
 
 class Carry(NamedTuple):
@@ -182,9 +183,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     per_segment = n_iterations // n_segments
     chunk_segments = segments_per_chunk(cfg, n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
-    # A host callback costs ~0.1 ms on this CPU: report at most ~256 times a run.
-    # (`i` is the scan index, not batched over seeds, so this cond runs one branch.)
-    progress_every = max(1, n_segments // PROGRESS_REPORTS)
+    # (`i` is the scan index, not batched over seeds, so the report's cond runs one branch.)
 
     def finish(state, key):
         return evaluate(params_of(state)["actor"], key, cfg.eval_episodes).returns
@@ -197,6 +196,8 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     num_rows = cfg.num_seeds * sweep_lib.num_settings(cfg)
     mesh = seed_mesh(num_rows)
     num_local = num_rows if mesh is None else num_rows // mesh.size  # rows (seeds) per device
+    # A host callback costs ~0.1 ms on this CPU; across devices a report also synchronises them.
+    progress_every = max(1, n_segments // (PROGRESS_REPORTS if mesh is None else SHARDED_PROGRESS_REPORTS))
     if cfg.deterministic_batching:
         over_seeds = map_seeds
     elif num_local == 1:  # no batch axis at all: XLA's CPU code for size-1 batched matmuls is ~20% slower
@@ -244,10 +245,18 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
                 finite = jnp.isfinite(returns)
                 sums = jnp.stack([jnp.where(finite, returns, 0.0).sum(), finite.sum().astype(jnp.float32),
                                   swarm_steps.sum()])
-                sums = report_sums(sums)
-                steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_rows) + sums[2]
-                jax.lax.cond(report & is_reporter(), lambda: jax.debug.callback(
-                    progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
+
+                def send(sums):
+                    # the sums cross devices only on the segments that report: each crossing is a
+                    # synchronisation of the devices (~5 ms for 2 on this CPU; every segment's cost
+                    # 8 sharded seeds of PureJaxRL's work 8.9 -> 13.8 s)
+                    sums = report_sums(sums)
+                    steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_rows) + sums[2]
+                    jax.lax.cond(is_reporter(), lambda: jax.debug.callback(
+                        progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
+
+                # `i` is the same on every device, so all take the same branch, as a collective needs
+                jax.lax.cond(report, send, lambda sums: None, sums)
             return Carry(state, swarm_steps, values), metrics
 
         carry, metrics = jax.lax.scan(body, carry, jnp.arange(length))
