@@ -183,7 +183,6 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     per_segment = n_iterations // n_segments
     chunk_segments = segments_per_chunk(cfg, n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
-    # (`i` is the scan index, not batched over seeds, so the report's cond runs one branch.)
 
     def finish(state, key):
         return evaluate(params_of(state)["actor"], key, cfg.eval_episodes).returns
@@ -255,7 +254,8 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
                     jax.lax.cond(is_reporter(), lambda: jax.debug.callback(
                         progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
 
-                # `i` is the same on every device, so all take the same branch, as a collective needs
+                # `i` is the scan index, not batched over seeds and the same on every device: the cond
+                # runs one branch, and every device takes it, as the collective in `send` needs
                 jax.lax.cond(report, send, lambda sums: None, sums)
             return Carry(state, swarm_steps, values), metrics
 
