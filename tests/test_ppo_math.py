@@ -91,14 +91,18 @@ def test_pairwise_dot_actor_equals_the_matmul_actor_per_particle():
 
 def test_dense_dot_gradients_equal_the_plain_dots():
     """`dense_dot`'s custom weight gradient (x^T copied out, then a plain matmul) and its input gradient
-    are autodiff's of the plain dot: for rows, for [T, envs] batches, and vmapped over seeds."""
+    are autodiff's of the plain dot: for rows, for [T, envs] batches, and vmapped over seeds; and so
+    are its few-rows pass (`pairwise_dot` for <= FEW_ROWS rows, a rollout's) and that pass's gradients."""
     import jax
 
     plain = networks.Actor(hidden=(64, 64), num_actions=2, dot_general=jax.lax.dot_general)
     ours = plain.clone(dot_general=networks.dense_dot)
     params = plain.init(jax.random.PRNGKey(0), jnp.zeros(4))
-    for shape in ((128, 4), (8, 16, 4)):
+    assert networks.FEW_ROWS == 16
+    for shape in ((128, 4), (8, 16, 4), (4, 4), (1, 16, 4)):
         obs = jax.random.normal(jax.random.PRNGKey(1), shape)
+        np.testing.assert_allclose(np.asarray(ours.apply(params, obs)), np.asarray(plain.apply(params, obs)),
+                                   rtol=1e-5, atol=1e-6)
         weights = jax.random.normal(jax.random.PRNGKey(2), shape[:-1] + (2,))
 
         def loss(actor, params, obs):

@@ -14,6 +14,7 @@ the mean, which is always inside the bounds.
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Sequence
 
 import flax.linen as nn
@@ -40,6 +41,10 @@ def pairwise_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_
             terms = jnp.concatenate([terms, jnp.zeros_like(terms[..., :1, :])], axis=-2)
         terms = terms[..., 0::2, :] + terms[..., 1::2, :]
     return terms[..., 0, :]
+
+
+FEW_ROWS = 16
+THIN_LAYER = 4
 
 
 @jax.custom_vjp
@@ -71,10 +76,18 @@ def dense_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_typ
     step's ~200 us (profiled, `jax.profiler`). Here the backward pass copies x^T out first and
     multiplies it by dy as a plain [k, rows] x [rows, n] matmul, which YNNPACK runs: that update
     step 108 -> 94 us (one thread, side by side). Same values up to float summation order (~1e-7).
-    The forward pass is the plain dot.
+    The forward pass is the plain dot, except where a few rows meet a thin layer: a rollout's policy
+    pass over `num_envs` <= FEW_ROWS observations, through a first layer of <= THIN_LAYER inputs or
+    an output of <= THIN_LAYER logits. A YNNPACK call there costs more than its few hundred products;
+    `pairwise_dot`'s fused loop does not (the actor's pass on 4 rows, PureJaxRL's 4 -> 64 -> 64 -> 2:
+    1.52 -> 0.80 us; on 16 rows 2.9 -> 2.4 us; on 64 rows no gain, so larger batches keep the dot,
+    and so do the 64 x 64 layers, faster as dots even on 4 rows). PureJaxRL's whole work, one seed:
+    2.32 -> 2.24 s (fastest of 6, side by side).
     """
     (lhs_contract, rhs_contract), batch = dimension_numbers
     assert lhs_contract == (lhs.ndim - 1,) and rhs_contract == (0,) and batch == ((), ()), dimension_numbers
+    if math.prod(lhs.shape[:-1]) <= FEW_ROWS and min(rhs.shape) <= THIN_LAYER:
+        return pairwise_dot(lhs, rhs, dimension_numbers)
     return _matmul(lhs, rhs)
 
 
