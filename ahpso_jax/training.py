@@ -39,6 +39,11 @@ from ahpso_jax.algos.evaluation import make_evaluate
 
 PROGRESS_REPORTS = 256  # at most, a run; a run sharded over devices: SHARDED_PROGRESS_REPORTS
 SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices, a synchronisation of ~5 ms
+# A report is a host callback between the device's work, ~0.3-0.5 ms on this CPU (~0.1 ms with
+# nothing around it): a short run reports once per STEPS_PER_REPORT env steps a row, and at least
+# MIN_PROGRESS_REPORTS times. PureJaxRL's 5e5-step CartPole (~2.2 s): 326 reports cost 0.15-0.2 s, 61 0.07 s.
+STEPS_PER_REPORT = 16384
+MIN_PROGRESS_REPORTS = 16
 
 
 class Carry(NamedTuple):
@@ -159,8 +164,9 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     """Build the pure training functions for `cfg`.
 
     `progress(segment, return_mean, env_steps)` is called from the host after
-    every `max(1, segments // 256)`-th segment (a PPO iteration, or an AHPSO-PPO
-    cycle) and the last, if given: `return_mean` is the mean over seeds (NaN
+    every `max(1, segments // reports)`-th segment (a PPO iteration, or an AHPSO-PPO
+    cycle) and the last, if given, where `reports` is one per STEPS_PER_REPORT env
+    steps a row, within [MIN_PROGRESS_REPORTS, PROGRESS_REPORTS] (32 sharded): `return_mean` is the mean over seeds (NaN
     while no episode has ended), `env_steps` the real env steps so far (PPO's
     and the swarm's) of all seeds together.
 
@@ -195,8 +201,9 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     num_rows = cfg.num_seeds * sweep_lib.num_settings(cfg)
     mesh = seed_mesh(num_rows)
     num_local = num_rows if mesh is None else num_rows // mesh.size  # rows (seeds) per device
-    # A host callback costs ~0.1 ms on this CPU; across devices a report also synchronises them.
-    progress_every = max(1, n_segments // (PROGRESS_REPORTS if mesh is None else SHARDED_PROGRESS_REPORTS))
+    most = PROGRESS_REPORTS if mesh is None else SHARDED_PROGRESS_REPORTS
+    reports = min(most, max(MIN_PROGRESS_REPORTS, n_iterations * steps_per_iteration // STEPS_PER_REPORT))
+    progress_every = max(1, n_segments // reports)
     if cfg.deterministic_batching:
         over_seeds = map_seeds
     elif num_local == 1:  # no batch axis at all: XLA's CPU code for size-1 batched matmuls is ~20% slower

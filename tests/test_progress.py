@@ -29,3 +29,26 @@ def test_watchdog_quiet_while_reports_come():
     progress.end()
     assert out.getvalue() == ""
     assert not progress._watchdog.is_alive()  # end() stops the thread
+
+
+def test_a_run_reports_once_per_steps_per_report_within_the_bounds(monkeypatch):
+    """A report costs a host callback (~0.5 ms here), so a short run makes fewer: one per
+    STEPS_PER_REPORT env steps a row, at least MIN_PROGRESS_REPORTS, and always the last segment."""
+    import jax
+
+    from ahpso_jax import config, training
+
+    cfg = config.load(["algo=ppo", "env=cartpole", "ppo.num_envs=4", "ppo.num_steps=8", "total_timesteps=3200",
+                       "eval_episodes=1", "max_episode_steps=50", "progress=false"])  # 100 iterations of 32 steps
+
+    def reported(steps_per_report):
+        monkeypatch.setattr(training, "STEPS_PER_REPORT", steps_per_report)
+        calls = []
+        trainer = training.make_train(cfg, progress=lambda i, *_: calls.append(int(i)))
+        jax.block_until_ready(jax.jit(trainer.train)(training.seed_keys(cfg)))
+        return sorted(calls)
+
+    floor = reported(10**9)  # below the floor: 16 reports, every 6th of the 100 segments, and the last
+    assert floor == list(range(5, 100, 6)) + [99]
+    assert training.MIN_PROGRESS_REPORTS == 16
+    assert reported(64) == list(range(1, 100, 2))  # 3200 / 64 = 50 reports: every 2nd segment

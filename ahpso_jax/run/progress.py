@@ -101,7 +101,7 @@ class Progress:
         """Seconds since `begin` at which each iteration finished.
 
         Measured at the iterations that reported; linearly interpolated between
-        them (reports come every `iterations // 256` iterations at most).
+        them (a run reports 16 to 256 times: `training.make_train`).
         """
         seen = np.flatnonzero(np.isfinite(self.times))
         if len(seen) == 0:
