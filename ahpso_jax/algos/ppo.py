@@ -170,7 +170,7 @@ def make_ppo(env: Env, cfg, num_iterations: int):
 
         return packed_scan.scan(step, env_state, (noise, resets))
 
-    def update_epoch(carry, key):
+    def update_epoch(carry, perm):
         flat, opt_state, batch, unravel_like = carry
         _, unravel = jax.flatten_util.ravel_pytree(unravel_like)
         grad_fn = jax.grad(lambda f, mb: loss(unravel(f), mb, actor, critic, discrete, p), has_aux=True)
@@ -181,7 +181,6 @@ def make_ppo(env: Env, cfg, num_iterations: int):
             updates, opt_state = optimizer.update(grads, opt_state, flat)
             return (flat + updates, opt_state), stats
 
-        perm = shuffle(key, batch_size)
         minibatches = jax.tree.map(lambda x: x[perm].reshape((p.num_minibatches, minibatch_size) + x.shape[1:]), batch)
         (flat, opt_state), stats = jax.lax.scan(update_minibatch, (flat, opt_state), minibatches)
         return (flat, opt_state, batch, unravel_like), stats
@@ -198,8 +197,9 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         flat = lambda x: x.reshape((batch_size,) + x.shape[2:])
         batch = jax.tree.map(flat, (obs, action, logp, adv, target, values))
         flat, unravel = jax.flatten_util.ravel_pytree(state.params)
-        (flat, opt_state, _, _), stats = jax.lax.scan(
-            update_epoch, (flat, state.opt_state, batch, state.params), jax.random.split(k_epochs, p.update_epochs))
+        # every epoch's minibatch order in one batched sort, ahead of the epochs (one sort op, not one an epoch)
+        perms = jax.vmap(lambda k: shuffle(k, batch_size))(jax.random.split(k_epochs, p.update_epochs))
+        (flat, opt_state, _, _), stats = jax.lax.scan(update_epoch, (flat, state.opt_state, batch, state.params), perms)
         params = unravel(flat)
         episodes = done.sum()
         metrics = {k: v.mean() for k, v in stats.items()}
