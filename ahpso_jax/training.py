@@ -39,7 +39,7 @@ from ahpso_jax.algos.evaluation import make_evaluate
 
 PROGRESS_REPORTS = 256  # at most, a run; a run sharded over devices: SHARDED_PROGRESS_REPORTS
 SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices, a synchronisation of ~5 ms
-# A report is a host callback between the device's work, ~0.3-0.5 ms on this CPU (~0.1 ms with
+# A report is a host callback between the device's work, ~0.5-1 ms on this CPU (~0.1 ms with
 # nothing around it): a short run reports once per STEPS_PER_REPORT env steps a row, and at least
 # MIN_PROGRESS_REPORTS times. PureJaxRL's 5e5-step CartPole (~2.2 s): 326 reports cost 0.15-0.2 s, 61 0.07 s.
 STEPS_PER_REPORT = 16384
@@ -166,7 +166,8 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     `progress(segment, return_mean, env_steps)` is called from the host after
     every `max(1, segments // reports)`-th segment (a PPO iteration, or an AHPSO-PPO
     cycle) and the last, if given, where `reports` is one per STEPS_PER_REPORT env
-    steps a row, within [MIN_PROGRESS_REPORTS, PROGRESS_REPORTS] (32 sharded): `return_mean` is the mean over seeds (NaN
+    steps a row, within [MIN_PROGRESS_REPORTS, PROGRESS_REPORTS] (at most
+    SHARDED_PROGRESS_REPORTS sharded): `return_mean` is the mean over seeds (NaN
     while no episode has ended), `env_steps` the real env steps so far (PPO's
     and the swarm's) of all seeds together.
 
