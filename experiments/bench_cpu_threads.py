@@ -16,6 +16,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ahpso_jax import host_devices
+
 HERE = Path(__file__).parent
 CONFIGS = {
     "`preset=purejaxrl_cartpole` (ppo)": ["env=cartpole", "preset=purejaxrl_cartpole"],
@@ -30,7 +32,7 @@ ROUNDS = 2
 
 
 def train_s(overrides: list[str], extra_env: dict) -> float:
-    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "PJRT_NPROC", "NPROC")}
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS",) + host_devices.THREADS}
     env.update(extra_env)
     out = subprocess.run([sys.executable, str(HERE / "bench_ppo.py"), "--time-one", json.dumps(overrides),
                           "--repeats", "2"], env=env, check=True, capture_output=True, text=True, timeout=1200)
