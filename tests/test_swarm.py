@@ -1,5 +1,6 @@
 """AHPSO and plain PSO: the equations, the invariants, and convergence."""
 
+import dataclasses
 import functools
 
 import jax
@@ -71,11 +72,36 @@ def test_pbest_never_worse_and_gbest_is_best_pbest(cfg):
 def test_mutation_fires_exactly_when_stagnation_reaches_k():
     cfg = ahpso.AHPSOConfig(iterations=20, stagnation_limit=4)
     _, _, history = swarm.minimize(lambda x: jnp.float32(1.0), jnp.zeros(3), jax.random.PRNGKey(0), cfg)
-    # tell 0 improves (inf -> 1): stagnation 0; then 1, 2, 3, 4 -> mutate and restart; 1, 2, 3, 4 -> mutate ...
-    np.testing.assert_array_equal(history["stagnation"][:6], [0, 1, 2, 3, 4, 1])
-    expected = np.zeros(20, bool)
-    expected[[4, 8, 12, 16]] = True
+    # tell 0 (the start) improves (inf -> 1): stagnation 0; then 1, 2, 3, 4 -> the next move mutates and
+    # restarts; 1, 2, 3, 4 -> mutate ... Row k says whether evaluation k's positions came from a mutating
+    # move: evaluations 5, 9, 13, 17. After the last tell (row 20, stagnation 4) no move follows, so no
+    # mutation is counted that was never evaluated.
+    np.testing.assert_array_equal(history["stagnation"][:7], [0, 1, 2, 3, 4, 1, 2])
+    expected = np.zeros(21, bool)
+    expected[[5, 9, 13, 17]] = True
     np.testing.assert_array_equal(history["mutated"], expected)
+    assert int(history["stagnation"][-1]) == 4
+
+
+@pytest.mark.parametrize("make", [ahpso.AHPSOConfig, pso.PSOConfig])
+def test_every_move_is_evaluated_the_last_one_included(make):
+    """Algorithm 1's order: the start is evaluated, then each of the T moves, so the last move (w_min,
+    c1_min, c2_max for AHPSO) is told too: T + 1 evaluations, and the final positions' fitness is known."""
+    cfg = make(num_particles=6, iterations=7, **BOUNDED)
+    seen = []
+
+    def evaluate(_, positions):
+        jax.debug.callback(lambda x: seen.append(np.asarray(x)), positions)
+        return jax.vmap(sphere)(positions)
+
+    final, history = swarm.run_population(evaluate, jnp.full((4,), 2.0), jax.random.PRNGKey(0), cfg)
+    jax.effects_barrier()
+    assert len(seen) == cfg.iterations + 1 and history["gbest_fitness"].shape == (cfg.iterations + 1,)
+    assert int(final.iteration) == cfg.iterations + 1
+    np.testing.assert_array_equal(seen[-1], final.positions)  # the last move's positions were evaluated
+    np.testing.assert_allclose(final.fitness, jax.vmap(sphere)(final.positions), rtol=1e-6)
+    best = min(float(jax.vmap(sphere)(jnp.asarray(x)).min()) for x in seen)
+    np.testing.assert_allclose(float(final.gbest_fitness), best, rtol=1e-6)
 
 
 def test_mutation_adds_sigma_cauchy_to_positions():
@@ -89,6 +115,13 @@ def test_mutation_adds_sigma_cauchy_to_positions():
     np.testing.assert_allclose(moved.positions - calm.positions, 0.1 * d.cauchy, rtol=1e-5, atol=1e-7)
     np.testing.assert_array_equal(moved.velocities, calm.velocities)  # the jump is not a velocity
     assert bool(moved.mutated) and int(moved.stagnation) == 0 and not bool(calm.mutated)
+    # under a speed limit the jump is clipped like a velocity: no coordinate moves more than v_max
+    limited = dataclasses.replace(cfg, v_max=0.05)
+    jumped = ahpso.move_with(state, d, limited)
+    still = ahpso.move_with(state.replace(stagnation=jnp.int32(0)), d, limited)
+    np.testing.assert_allclose(jumped.positions - still.positions, np.clip(0.1 * d.cauchy, -0.05, 0.05),
+                               rtol=1e-5, atol=1e-7)
+    assert (np.abs(0.1 * np.asarray(d.cauchy)) > 0.05).any()  # the limit bound some coordinate here
     # standard Cauchy: median |X| = 1, P(|X| > 10) = 1 - 2 atan(10) / pi = 0.0635
     big = ahpso.init(jax.random.PRNGKey(0), jnp.zeros(500), ahpso.AHPSOConfig(num_particles=20, stagnation_limit=1))
     big = tell(tell(big, jnp.arange(20.0)), jnp.arange(20.0))

@@ -3,8 +3,9 @@
 One `move` per iteration, after `tell` has recorded the fitness of the current
 positions (see `state.py` for the protocol):
 
-1. Schedules (eq 8-10): w, c1 fall and c2 rises linearly in t / T, where t is
-   the number of evaluations so far (1..T): the last move uses w_min, c1_min, c2_max.
+1. Schedules (eq 8-10): w, c1 fall and c2 rises linearly in t / T, where move t
+   (1..T) follows the t-th tell (the start's is the first): the last move uses
+   w_min, c1_min, c2_max, and is evaluated like every other (Algorithm 1).
 2. Sort by current fitness (ascending, f minimised) into GP (best 20%), CP
    (middle 60%) and BP (worst 20%), each group at least one particle
    (`group_sizes`).
@@ -28,8 +29,10 @@ positions (see `state.py` for the protocol):
    so the defaults are unbounded and the benchmarks and the hybrid set their own.
 7. Mutation (eq 20-21): when the stagnation counter (consecutive tells without
    a gbest improvement) reaches K = `stagnation_limit`, every particle's
-   *position* gets sigma * Cauchy(0, 1) noise per dimension and the counter
-   restarts. Eq 21 writes the mutation on p_i (pbest), but a pbest that was
+   *position* gets sigma * Cauchy(0, 1) noise per dimension, each component
+   clipped to [-v_max, v_max] like a velocity (`bounded_mutation`, not the
+   paper: a jump is a move, so eq 7's limit binds it too; with the default
+   unbounded v_max this changes nothing), and the counter restarts. Eq 21 writes the mutation on p_i (pbest), but a pbest that was
    never evaluated would break "pbest is the best seen"; mutated positions are
    evaluated at the next tell like any other move. Particle 0 is not exempt.
 
@@ -63,7 +66,7 @@ class AHPSOConfig:
     """
 
     num_particles: int = 20
-    iterations: int = 20  # T: evaluations of the whole swarm per run
+    iterations: int = 20  # T: moves per run, each evaluated; with the start, T + 1 evaluations
     w_max: float = 0.9
     w_min: float = 0.4
     c1_max: float = 2.5
@@ -85,6 +88,10 @@ class AHPSOConfig:
     # (the text's "high-quality particles learn from superior peers"); otherwise eq 6. As written,
     # eq 15 pushes the better particle away from the worse, which makes an unbounded swarm diverge.
     eq15_toward_better: bool = False
+    # Not the paper: the mutation's jump clipped per coordinate to [-v_max, v_max], as a velocity is.
+    # As written, eq 21's Cauchy jump has no bound: in the hybrid one coordinate jumped by 26-235 and
+    # the adopted actor's saturated unit left PPO unable to hold the solved task (docs/ahpso.md).
+    bounded_mutation: bool = True
 
     def __post_init__(self):
         if self.num_particles < 3:
@@ -226,7 +233,10 @@ def move_with(state: SwarmState, d: Draws, cfg: AHPSOConfig) -> SwarmState:
     """One AHPSO move with given random draws (eq 6-21); see the module docstring."""
     x, v = swarm_state.clip_motion(state.positions, velocities(state, d, cfg), cfg.v_max, cfg.x_min, cfg.x_max)
     mutate = state.stagnation >= cfg.stagnation_limit
-    x = jnp.where(mutate, jnp.clip(x + cfg.sigma * d.cauchy, cfg.x_min, cfg.x_max), x)  # eq 21, on positions
+    jump = cfg.sigma * d.cauchy  # eq 21
+    if cfg.bounded_mutation:  # under eq 7's speed limit
+        jump = jnp.clip(jump, -cfg.v_max, cfg.v_max)
+    x = jnp.where(mutate, jnp.clip(x + jump, cfg.x_min, cfg.x_max), x)  # on positions
     return state.replace(positions=x, velocities=v, mutated=mutate,
                          stagnation=jnp.where(mutate, 0, state.stagnation))
 

@@ -7,13 +7,16 @@ whole swarm jits and many swarms vmap (one per seed).
 
 Protocol (evosax-style, one evaluation per iteration):
 
-    state = init(key, x0, cfg)              # particle 0 is x0 exactly
-    for each iteration:
+    state = init(key, x0, cfg)                          # particle 0 is x0 exactly
+    state = tell(state, fitness(state.positions))       # the start is evaluated (Algorithm 1 sorts by it)
+    for t in 1..T:
+        state = move(key, state, cfg)                   # the optimiser's update, schedules at t / T
         state = tell(state, fitness(state.positions))   # pbest, gbest, stagnation
-        state = move(key, state, cfg)                     # the optimiser's update
 
-so `iterations` swarm iterations cost `iterations * num_particles` fitness
-evaluations. Fitness is minimised; NaN counts as +inf.
+Algorithm 1's order: every one of the T moves is evaluated, the last (w_min,
+c1_min, c2_max) included, so `iterations` = T swarm iterations cost
+`(T + 1) * num_particles` fitness evaluations. Fitness is minimised; NaN
+counts as +inf.
 """
 
 from __future__ import annotations
@@ -105,25 +108,32 @@ def clip_motion(positions, velocities, v_max: float, x_min: float, x_max: float)
 
 
 def run(evaluate: Callable, move: Callable, state: SwarmState, key, iterations: int):
-    """`iterations` rounds of evaluate -> tell -> move in one `lax.scan`.
+    """Algorithm 1's loop in one `lax.scan`: evaluate the start, then `iterations` rounds of
+    move -> evaluate -> tell, so every move is evaluated, the last one included.
 
     `evaluate(key, positions [P, D]) -> fitness [P]`; `move(key, state) -> state`.
-    Returns the final state and a per-iteration history. A move never touches
-    pbest or gbest, so the final gbest is that of the last tell; the final
-    positions have moved once more and were not evaluated.
+    Returns the final state (after the last tell) and a per-evaluation history of
+    `iterations + 1` rows, row 0 the start; `mutated[k]` says whether the positions of
+    evaluation k came from a move that applied the mutation.
     """
+    k_first, k_rest = jax.random.split(key)
 
-    def body(state, keys):
-        k_eval, k_move = keys
-        state = tell(state, evaluate(k_eval, state.positions))
+    def told(state, key, mutated):
+        state = tell(state, evaluate(key, state.positions))
         history = {
             "gbest_fitness": state.gbest_fitness,
             "mean_fitness": jnp.mean(jnp.where(jnp.isfinite(state.fitness), state.fitness, jnp.nan)),
             "stagnation": state.stagnation,
-            "particle0_fitness": state.fitness[0],  # at iteration 0: the starting point x0 itself
+            "particle0_fitness": state.fitness[0],  # at row 0: the starting point x0 itself
+            "mutated": mutated,
         }
-        moved = move(k_move, state)
-        history["mutated"] = moved.mutated
-        return moved, history
+        return state, history
 
-    return jax.lax.scan(body, state, jax.random.split(key, (iterations, 2)))  # all keys in one batched split
+    def body(state, keys):
+        k_move, k_eval = keys
+        moved = move(k_move, state)
+        return told(moved, k_eval, moved.mutated)
+
+    state, first = told(state, k_first, jnp.zeros((), bool))
+    state, rest = jax.lax.scan(body, state, jax.random.split(k_rest, (iterations, 2)))  # one batched split
+    return state, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
