@@ -26,6 +26,7 @@ from ahpso_jax.swarm.pso import PSOConfig
 ALGOS = ("ahpso_ppo", "ppo", "ddpg")
 METHODS = ("ahpso", "pso")  # swarm.method
 ACCEPT_RULES = ("always", "verified")  # swarm.accept
+CRITIC_ADAM = ("persist", "reset")  # swarm.critic_adam
 LOGGERS = ("none", "tensorboard")
 
 # `sweep.<key>=[a, b, ...]` may name these: numeric keys that change no array shape and no loop
@@ -85,12 +86,16 @@ class SwarmConfig:
     sigma: float = AHPSOConfig.sigma  # Cauchy mutation scale (eq 21)
     stagnation_limit: int = AHPSOConfig.stagnation_limit  # K (not in the paper)
     elite_streak: int = AHPSOConfig.elite_streak  # EP: pbest improved in each of the last k iterations
+    # the mutation's jump clipped to [-v_max, v_max] per coordinate (not the paper; false: eq 21 as written)
+    bounded_mutation: bool = AHPSOConfig.bounded_mutation
     init_scale: float = 0.05  # particles 1..: actor params + N(0, init_scale^2)
     v_max: float = 0.05  # per-step velocity clamp, in parameter units
     episodes: int = 1  # M: episodes per fitness evaluation
     deterministic: bool = True  # fitness from the greedy / mean action
     method: str = "ahpso"  # ahpso (section 3) | pso (plain PSO, Clerc-Kennedy constants: the ablation)
-    critic_update: bool = True  # section 4: the critic learns from the phase's episodes (docs/ahpso.md)
+    critic_update: bool = True  # section 4: the critic learns from the phase (docs/ahpso.md)
+    critic_episodes: int = 4  # fresh episodes of the adopted actor's sampling policy, the critic's data
+    critic_adam: str = "persist"  # the critic's Adam state across phases: persist | reset (each phase)
     accept: str = "always"  # always: theta <- gbest (Algorithm 1) | verified: only if better on fresh episodes
     accept_episodes: int = 10  # verified: episodes for gbest and for the PPO actor, the same start states
 
@@ -139,7 +144,10 @@ class Config:
     deterministic_batching: bool = False
     total_timesteps: int = 500_000  # env steps of the learner's own rollouts, per seed
     max_episode_steps: Optional[int] = None  # None: the env's default (500)
-    eval_episodes: int = 10  # deterministic episodes for summary.json's final_return
+    eval_episodes: int = 10  # deterministic episodes for summary.json's final_return (and eval_every's)
+    # PPO iterations between deterministic evaluations on fresh episodes during training (metrics.csv
+    # eval_return; not training data, not counted as env steps); 0: none. ahpso_ppo: whole cycles
+    eval_every: int = 0
     run_dir: Optional[str] = None  # None: runs/<env>-<algo>-<time>-s<seed>-<4 hex>
     # segments (PPO iterations, AHPSO-PPO cycles) per checkpoint; None: a tenth of the run
     # (rounded up); 0: no checkpoints (the run is one call)
@@ -254,6 +262,10 @@ def validate(cfg) -> None:
     _require(cfg.num_seeds >= 1, f"num_seeds={cfg.num_seeds} must be >= 1")
     _require(cfg.seed >= 0, f"seed={cfg.seed} must be >= 0")
     _require(cfg.eval_episodes >= 1, f"eval_episodes={cfg.eval_episodes} must be >= 1")
+    _require(cfg.eval_every >= 0, f"eval_every={cfg.eval_every} must be >= 0 (0: no evaluations during training)")
+    _require(cfg.algo != "ahpso_ppo" or cfg.eval_every % cfg.swarm.interval == 0,
+             f"eval_every={cfg.eval_every} must be a multiple of swarm.interval={cfg.swarm.interval} "
+             "(AHPSO-PPO's evaluations fall between cycles)")
     _require(cfg.checkpoint_every is None or cfg.checkpoint_every >= 0,
              f"checkpoint_every={cfg.checkpoint_every} must be >= 0 (0: no checkpoints; null: a tenth of the run)")
     _require(cfg.keep_checkpoints >= 1, f"keep_checkpoints={cfg.keep_checkpoints} must be >= 1")
@@ -281,6 +293,9 @@ def validate(cfg) -> None:
     _require(s.method in METHODS, f"swarm.method={s.method!r} is not a swarm; valid: {', '.join(METHODS)}")
     _require(s.accept in ACCEPT_RULES, f"swarm.accept={s.accept!r} is not a rule; valid: {', '.join(ACCEPT_RULES)}")
     _require(s.accept_episodes >= 1, f"swarm.accept_episodes={s.accept_episodes} must be >= 1")
+    _require(s.critic_episodes >= 1, f"swarm.critic_episodes={s.critic_episodes} must be >= 1")
+    _require(s.critic_adam in CRITIC_ADAM,
+             f"swarm.critic_adam={s.critic_adam!r} is not a choice; valid: {', '.join(CRITIC_ADAM)}")
     for key in ("stagnation_limit", "elite_streak"):
         _require(s[key] >= 1, f"swarm.{key}={s[key]} must be >= 1")
     for key in ("init_scale", "v_max", "sigma"):

@@ -32,6 +32,18 @@ def make_phase(overrides):
     return cfg, env, init, phase
 
 
+def phase_keys(key):
+    """(the search's start-evaluation key, the verification key, the critic episodes' key) of a
+    phase called with `key` (hybrid.phase: split in 3; search: (k_first, k_rest), k_first ->
+    (k_init, k_start))."""
+    k_search, k_verify, k_critic = jax.random.split(key, 3)
+    k_first = jax.random.split(k_search)[0]
+    return jax.random.split(k_first)[1], k_verify, k_critic
+
+
+LR = 1e-3  # the critic's learning rate handed to `phase` in these tests
+
+
 def test_swarm_off_is_bit_identical_to_ppo():
     _, (ppo_state, ppo_metrics, ppo_final) = run(["algo=ppo", "seed=1"])
     _, (h_state, h_metrics, h_final) = run(["algo=ahpso_ppo", "swarm.iterations=0", "seed=1"])
@@ -105,18 +117,20 @@ def test_early_stopping_evaluation_equals_the_fixed_length_one(env_name, determi
 def test_after_a_phase_the_actor_is_gbest_and_no_worse_than_particle_0():
     cfg, env, init, phase = make_phase(["swarm.critic_update=false"])
     state = init(jax.random.PRNGKey(0))
-    result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1))
+    result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
     np.testing.assert_array_equal(ravel_pytree(result.params["actor"])[0], result.swarm.gbest)
     assert float(result.swarm.gbest_fitness) <= float(result.history["particle0_fitness"][0])
     metrics = result.metrics
     assert float(metrics["swarm_best_return"]) >= float(metrics["swarm_start_return"])
     assert float(metrics["swarm_accepted"]) == 1.0 and np.isnan(metrics["swarm_verified_gain"])
     # swarm_start_return is the PPO actor's return on the phase's first episodes, replayed here
-    k_run = jax.random.split(jax.random.PRNGKey(1))[1]  # the search: (k_init, k_run)
-    k_eval = jax.random.split(k_run, (cfg.swarm.iterations, 2))[0, 0]  # iteration 0's eval key
+    k_start, _, _ = phase_keys(jax.random.PRNGKey(1))
     actor = networks.make_actor(env, cfg.network)
-    replayed = make_evaluate(env, actor)(state.ppo.params["actor"], k_eval, cfg.swarm.episodes).returns.mean()
+    replayed = make_evaluate(env, actor)(state.ppo.params["actor"], k_start, cfg.swarm.episodes).returns.mean()
     np.testing.assert_allclose(float(metrics["swarm_start_return"]), float(replayed), rtol=1e-6)
+    # Algorithm 1's order: the start and every one of the T moves were evaluated
+    assert result.history["gbest_fitness"].shape == (cfg.swarm.iterations + 1,)
+    assert int(result.swarm.iteration) == cfg.swarm.iterations + 1
 
 
 @pytest.mark.parametrize("critic_update", [False, True])
@@ -139,47 +153,103 @@ def test_a_phase_changes_the_actor_and_with_the_update_the_critic_only(critic_up
     assert not np.array_equal(ravel_pytree(on.ppo.params["actor"])[0], ravel_pytree(off.ppo.params["actor"])[0])
 
 
-def test_the_critic_moves_toward_gbest_returns_on_its_start_states():
-    """After the phase's value steps, V on the start states of gbest's episodes is closer to their
-    discounted returns (the episodes are replayed here from gbest's evaluation key)."""
-    cfg, env, init, phase = make_phase(["swarm.iterations=4", "swarm.episodes=3", "max_episode_steps=100"])
+def hand_critic_update(critic, params, episodes, gamma, epochs, lr, max_norm):
+    """The critic's phase update written out: numpy returns-to-go (V(final_obs) added at a truncation,
+    nothing at a termination), the valid steps' mean squared error, and Adam (eps 1e-5, bias
+    corrected) after global-norm clipping, `epochs` full-batch steps from a fresh Adam state."""
+    obs, reward = np.asarray(episodes.obs), np.asarray(episodes.reward)
+    length, terminated = np.asarray(episodes.length), np.asarray(episodes.terminated)
+    steps, n = reward.shape
+    v_final = np.asarray(critic.apply(params, episodes.final_obs))
+    targets, mask = np.zeros((steps, n), np.float32), np.zeros((steps, n), np.float32)
+    for e in range(n):
+        g = 0.0 if terminated[e] else v_final[e]
+        for t in reversed(range(length[e])):
+            g = reward[t, e] + gamma * g
+            targets[t, e], mask[t, e] = g, 1.0
+
+    def loss(p):
+        return (mask * (critic.apply(p, obs) - targets) ** 2).sum() / mask.sum()
+
+    flat, unravel = ravel_pytree(params)
+    flat = np.asarray(flat, np.float64)
+    m, v = np.zeros_like(flat), np.zeros_like(flat)
+    losses = []
+    for k in range(1, epochs + 1):
+        value, grad = jax.value_and_grad(loss)(unravel(jnp.asarray(flat, jnp.float32)))
+        losses.append(float(value))
+        grad = np.asarray(ravel_pytree(grad)[0], np.float64)
+        grad = grad * min(1.0, max_norm / np.linalg.norm(grad))
+        m, v = 0.9 * m + 0.1 * grad, 0.999 * v + 0.001 * grad ** 2
+        flat = flat - lr * (m / (1 - 0.9 ** k)) / (np.sqrt(v / (1 - 0.999 ** k)) + 1e-5)
+    return flat, losses[0]
+
+
+@pytest.mark.parametrize("accept", ["always", "verified"])
+def test_the_critic_update_is_the_hand_computed_one_on_fresh_episodes_of_the_adopted_actor(accept):
+    """The critic learns from `swarm.critic_episodes` fresh episodes of the actor the phase adopts,
+    played with its sampling policy (replayed here from the phase's critic key), at the learning rate
+    the phase is given; its Adam state is the phase's (`reset`: fresh each phase)."""
+    cfg, env, init, phase = make_phase(["swarm.iterations=4", "swarm.episodes=2", "max_episode_steps=100",
+                                        "swarm.critic_episodes=3", "swarm.critic_adam=reset",
+                                        f"swarm.accept={accept}", "swarm.accept_episodes=2"])
     state = init(jax.random.PRNGKey(0))
-    result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(2))
-    m = result.metrics
-    assert float(m["swarm_value_loss_after"]) < float(m["swarm_value_loss"])
-    # gbest's episodes: the iteration whose tell set gbest, replayed with that iteration's key
-    gbest_it = int(np.flatnonzero(np.asarray(result.history["gbest_fitness"]) == float(result.swarm.gbest_fitness))[0])
-    k_eval = jax.random.split(jax.random.split(jax.random.PRNGKey(2))[1], (4, 2))[gbest_it, 0]
+    key = jax.random.PRNGKey(2)
+    result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, key, LR)
+    _, _, k_critic = phase_keys(key)
     actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
-    ev = make_evaluate(env, actor, record=True)(result.params["actor"], k_eval, 3)
-    np.testing.assert_allclose(-ev.returns.mean(), float(result.swarm.gbest_fitness), rtol=1e-6)
-    gamma, ep = cfg.ppo.gamma, ev.episodes
-    t = np.arange(ep.reward.shape[0])[:, None]
-    returns = (np.asarray(ep.reward * ep.valid) * gamma ** t).sum(axis=0)  # from step 0; cartpole terminates
+    ev = make_evaluate(env, actor, deterministic=False, record=True)(result.params["actor"], k_critic, 3)
+    assert (np.asarray(ev.episodes.length) < 100).any()  # some episodes terminate (and any left run to the limit)
     critic = networks.make_critic(cfg.network)
-    start_obs = ep.obs[0]
-    before = np.abs(critic.apply(state.ppo.params["critic"], start_obs) - returns)
-    after = np.abs(critic.apply(result.params["critic"], start_obs) - returns)
-    assert (after < before).all(), (before, after)
+    expected, loss_before = hand_critic_update(critic, state.ppo.params["critic"], ev.episodes, cfg.ppo.gamma,
+                                               cfg.ppo.update_epochs, LR, cfg.ppo.max_grad_norm)
+    np.testing.assert_allclose(ravel_pytree(result.params["critic"])[0], expected, rtol=2e-4, atol=2e-6)
+    np.testing.assert_allclose(float(result.metrics["swarm_value_loss"]), loss_before, rtol=1e-4)
+    assert float(result.metrics["swarm_value_loss_after"]) < float(result.metrics["swarm_value_loss"])
+    # the critic's episodes are real env steps: counted with the search's
+    search_steps = int(result.history["env_steps"].sum())
+    if accept == "always":
+        assert int(result.metrics["env_steps_swarm_phase"]) == search_steps + int(ev.lengths.sum())
+
+
+def test_the_critic_learns_at_ppos_learning_rate_of_the_moment():
+    """In a run, the phase's critic steps take PPO's annealed learning rate at the end of the cycle
+    (here: a critic learning rate of 0 at the last cycle leaves the critic as PPO left it)."""
+    cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100"])
+    init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 5)  # one cycle: the schedule ends at 0
+    on, _, metrics = jax.jit(cycle)(init(jax.random.PRNGKey(4)))
+    cfg_off = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.critic_update=false"])
+    init_off, cycle_off, _ = hybrid.make_hybrid(training.make_env(cfg_off), cfg_off, 5)
+    off, _, _ = jax.jit(cycle_off)(init_off(jax.random.PRNGKey(4)))
+    assert np.isfinite(float(metrics["swarm_value_loss"]))
+    # equal up to float noise (two programs compile PPO's part apart); a step at any learning rate the
+    # run uses (1e-3 here) moves the weights by ~1e-4 or more
+    np.testing.assert_allclose(ravel_pytree(on.ppo.params["critic"])[0], ravel_pytree(off.ppo.params["critic"])[0],
+                               rtol=1e-5, atol=1e-8)
 
 
 def test_critic_targets_bootstrap_on_truncation_only():
-    """Returns-to-go with V(final_obs) added at a truncation, nothing at a termination (PPO's GAE, lambda 1)."""
-    cfg = config.load(TINY)
+    """Returns-to-go with V(final_obs) added at a truncation, nothing at a termination (PPO's GAE,
+    lambda 1), with a V that depends on the observation, so that V(final_obs) and V of the row
+    after the episode's last step differ."""
+    cfg = config.load(TINY + ["network.critic_hidden=[]"])
     critic = networks.make_critic(cfg.network)
     params = critic.init(jax.random.PRNGKey(0), jnp.zeros(4))
     params = jax.tree.map(jnp.zeros_like, params)
-    out_layer = sorted(params["params"])[-1]
-    params["params"][out_layer]["bias"] = jnp.array([2.0])  # V = 2 everywhere
+    layer = sorted(params["params"])[-1]
+    params["params"][layer]["kernel"] = jnp.array([[1.0], [0.0], [0.0], [0.0]])  # V(obs) = obs[0]
     optimizer, update = hybrid.make_critic_update(critic, cfg.ppo)
     # two episodes of 3 steps, rewards 1: the first truncated, the second terminated; one padding row
-    ep = Episodes(obs=jnp.ones((4, 2, 4)), reward=jnp.ones((4, 2)).at[3].set(0.0), length=jnp.array([3, 3]),
-                  terminated=jnp.array([False, True]), final_obs=jnp.ones((2, 4)))
-    _, _, loss_before, _ = update(params, optimizer.init(params), ep)
+    obs = jnp.zeros((4, 2, 4)).at[:, :, 0].set(jnp.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0], [7.0, 7.0]]))
+    final_obs = jnp.zeros((2, 4)).at[:, 0].set(jnp.array([5.0, 5.0]))  # V(final) = 5, V(padding row) = 7
+    ep = Episodes(obs=obs, reward=jnp.ones((4, 2)).at[3].set(0.0), length=jnp.array([3, 3]),
+                  terminated=jnp.array([False, True]), final_obs=final_obs)
+    _, _, loss_before, _ = update(params, optimizer.init(params), ep, 0.0)
     g = cfg.ppo.gamma
-    truncated = [1 + g + g * g + g ** 3 * 2, 1 + g + g * g * 2, 1 + g * 2]
+    truncated = [1 + g + g * g + g ** 3 * 5, 1 + g + g * g * 5, 1 + g * 5]
     terminated = [1 + g + g * g, 1 + g, 1]
-    expected = np.mean([(2 - x) ** 2 for x in truncated + terminated])
+    values = [1.0, 2.0, 3.0]
+    expected = np.mean([(v - x) ** 2 for v, x in zip(values * 2, truncated + terminated)])
     np.testing.assert_allclose(float(loss_before), expected, rtol=1e-5)
 
 
@@ -191,8 +261,8 @@ def test_verified_acceptance_adopts_gbest_only_if_better_on_fresh_episodes():
     for seed in range(6):
         state = init(jax.random.PRNGKey(seed))
         key = jax.random.PRNGKey(100 + seed)
-        result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, key)
-        k_verify = jax.random.split(key)[1]
+        result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, key, LR)
+        _, k_verify, _ = phase_keys(key)
         unravel = ravel_pytree(state.ppo.params["actor"])[1]
         r_gbest = make_evaluate(env, actor)(unravel(result.swarm.gbest), k_verify, 4).returns.mean()
         r_actor = make_evaluate(env, actor)(state.ppo.params["actor"], k_verify, 4).returns.mean()
@@ -211,11 +281,11 @@ def test_plain_pso_method_runs_under_the_same_schedule():
     cfg, env, init, phase = make_phase(["swarm.method=pso"])
     assert isinstance(hybrid.swarm_config(cfg.swarm), hybrid.swarm.PSOConfig)
     state = init(jax.random.PRNGKey(0))
-    result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1))
-    assert result.history["gbest_fitness"].shape == (cfg.swarm.iterations,)
+    result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
+    assert result.history["gbest_fitness"].shape == (cfg.swarm.iterations + 1,)
     assert float(result.metrics["swarm_gain"]) >= 0 and int(result.metrics["swarm_mutations"]) == 0
     _, _, _, ahpso_phase = make_phase([])
-    other = jax.jit(ahpso_phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1))
+    other = jax.jit(ahpso_phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
     assert not np.array_equal(result.swarm.positions, other.swarm.positions)
 
 
@@ -225,7 +295,7 @@ def test_gaussian_actor_log_std_is_left_out_of_the_particle():
     actor_params = state.ppo.params["actor"]
     actor_params = {"params": {**actor_params["params"], "log_std": jnp.array([-0.7])}}
     params = {**state.ppo.params, "actor": actor_params}
-    result = jax.jit(phase)(params, state.critic_opt_state, jax.random.PRNGKey(1))
+    result = jax.jit(phase)(params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
     np.testing.assert_array_equal(result.params["actor"]["params"]["log_std"], np.float32([-0.7]))
     assert result.swarm.gbest.shape[0] == ravel_pytree(actor_params)[0].shape[0] - 1
 
@@ -234,7 +304,9 @@ def test_env_step_accounting(trained, tmp_path):
     """Real swarm steps: each episode up to its end (<= the masked bound); simulated: whole chunks."""
     summary = trained(*TINY, "algo=ahpso_ppo", "swarm.episodes=2", "num_seeds=2")
     phases = 2  # 10 PPO iterations / interval 5
-    bound = 5 * 2 * 60 * 3  # particles x episodes x episode length x iterations: the fixed-length cost
+    # particles x episodes x episode length x evaluations (the start and 3 moves), and the critic's 4
+    # episodes: the fixed-length cost of a phase
+    bound = 5 * 2 * 60 * (3 + 1) + 4 * 60
     assert summary["swarm_phases"] == phases
     assert summary["env_steps_ppo_total"] == 2 * 10 * 512
     assert summary["env_steps_total"] == summary["env_steps_swarm_total"] + summary["env_steps_ppo_total"]

@@ -25,26 +25,30 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   PPO actor on `swarm.accept_episodes` fresh start states (the same for both,
   counted as swarm steps) and adopts gbest only if its mean return there is
   strictly higher.
+- the phase evaluates the start and every one of its `swarm.iterations` moves,
+  the last included (Algorithm 1's order; `swarm.state.run`).
 - the critic learns from the phase (`swarm.critic_update`, section 4: the
   population "update[s] the evaluation network based on empirical data"):
-  from the episodes of the parameters that become the actor, on which they
-  were last judged (gbest's fitness episodes under `always`; the winner's
-  verification episodes under `verified`). Other particles' episodes are
-  other policies' returns: the critic is V of the actor. Targets are the
-  discounted returns-to-go, bootstrapped with V(final_obs) on truncation
-  (`ppo.gae` with lambda = 1); loss eq 5's squared error over the episodes'
-  steps; `ppo.update_epochs` full-batch steps of the critic's own Adam (lr
-  `ppo.lr`, constant; norm clip `ppo.max_grad_norm`), whose state persists
-  across phases. PPO's optimiser state is not touched.
+  from `swarm.critic_episodes` fresh episodes of the actor the phase adopts,
+  played with its sampling policy (counted as swarm steps). Those are
+  unbiased samples of what PPO's critic estimates, V of the policy that acts
+  next; gbest's own fitness episodes are not: they are greedy, and they are
+  the luckiest of the phase's draws. Targets are the discounted
+  returns-to-go, bootstrapped with V(final_obs) on truncation (`ppo.gae` with
+  lambda = 1); loss eq 5's squared error over the episodes' steps;
+  `ppo.update_epochs` full-batch steps of the critic's own Adam at PPO's
+  learning rate of the moment (annealed as PPO's), its state kept across
+  phases or reset each phase (`swarm.critic_adam`). PPO's optimiser state
+  is not touched.
 - Adam's moments of PPO's optimiser are kept: gbest sits within a few swarm
-  steps of the PPO actor (velocities clipped to `swarm.v_max` a step), so the
-  moment estimates still describe the local gradient scale; resetting them
-  would restart Adam's bias correction and distort the next steps' sizes.
+  steps of the PPO actor (velocities and the mutation's jumps clipped to
+  `swarm.v_max` a step), so the moment estimates still describe the local
+  gradient scale; resetting them would restart Adam's bias correction and
+  distort the next steps' sizes.
 
 PPO's random stream is not touched by the swarm (the swarm draws from its own
-key), so `swarm.iterations=0` trains exactly as `algo=ppo`, and
-`swarm.critic_update=false` with `swarm.accept=always` exactly as the hybrid
-before either existed (tested bit for bit).
+key), so `swarm.iterations=0` trains exactly as `algo=ppo` (tested bit for
+bit).
 """
 
 from __future__ import annotations
@@ -61,7 +65,7 @@ from jax.flatten_util import ravel_pytree
 from ahpso_jax import swarm
 from ahpso_jax.algos import networks, ppo
 from ahpso_jax.envs import Env
-from ahpso_jax.algos.evaluation import Episodes, make_evaluate, no_episodes
+from ahpso_jax.algos.evaluation import Episodes, make_evaluate
 
 # per phase, NaN on iterations without one
 PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
@@ -113,12 +117,13 @@ def join_log_std(swarmed, log_std):
 
 
 def make_critic_update(critic, ppo_cfg):
-    """Returns (optimizer, update): `update(critic_params, opt_state, episodes) -> (params, opt_state,
-    loss before, loss after)`: value regression on `Episodes` toward their returns-to-go (eq 5's
-    value term), truncation bootstrapped as in PPO's GAE."""
-    optimizer = optax.chain(optax.clip_by_global_norm(ppo_cfg.max_grad_norm), optax.adam(ppo_cfg.lr, eps=1e-5))
+    """Returns (optimizer, update): `update(critic_params, opt_state, episodes, lr) -> (params,
+    opt_state, loss before, loss after)`: value regression on `Episodes` toward their returns-to-go
+    (eq 5's value term), truncation bootstrapped as in PPO's GAE; `ppo.update_epochs` full-batch
+    steps of Adam (eps 1e-5, norm clip `ppo.max_grad_norm`) at learning rate `lr`."""
+    optimizer = optax.chain(optax.clip_by_global_norm(ppo_cfg.max_grad_norm), optax.scale_by_adam(eps=1e-5))
 
-    def update(params, opt_state, ep: Episodes):
+    def update(params, opt_state, ep: Episodes, lr):
         values = critic.apply(params, ep.obs)  # [steps, episodes]
         # next state's value: the following row's, and at the last step V(final_obs), which only
         # counts where the time limit cut the episode (gae multiplies it by 1 - terminated)
@@ -135,7 +140,7 @@ def make_critic_update(critic, ppo_cfg):
             params, opt_state = carry
             loss, grads = jax.value_and_grad(value_loss)(params)
             updates, opt_state = optimizer.update(grads, opt_state, params)
-            return (optax.apply_updates(params, updates), opt_state), loss
+            return (optax.apply_updates(params, jax.tree.map(lambda u: -lr * u, updates)), opt_state), loss
 
         (params, opt_state), losses = jax.lax.scan(step, (params, opt_state), None, ppo_cfg.update_epochs)
         return params, opt_state, losses[0], value_loss(params)
@@ -147,17 +152,18 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     """Returns (init, cycle, phase).
 
     `cycle(state) -> (state, per-iteration PPO metrics [interval], phase metrics)`;
-    `phase(params, critic_opt_state, key) -> Phase`, `params` = {"actor", "critic"}.
+    `phase(params, critic_opt_state, key, critic_lr) -> Phase`, `params` = {"actor", "critic"}.
     `chunk_steps`: see `evaluation.py` (None: the env's; a benchmark knob: results do not depend on it).
     """
     s = cfg.swarm
     ppo_init, ppo_iteration = ppo.make_ppo(env, cfg, num_iterations)
+    learning_rate = ppo.learning_rate(cfg.ppo, num_iterations)
     # each particle has its own weights: many tiny matmuls, summed pairwise (see networks.pairwise_dot)
     actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
     verified = s.accept == "verified"
-    evaluate_fitness = make_evaluate(env, actor, s.deterministic, record=s.critic_update and not verified,
-                                     chunk_steps=chunk_steps)
-    evaluate_verify = make_evaluate(env, actor, s.deterministic, record=s.critic_update, chunk_steps=chunk_steps)
+    evaluate_fitness = make_evaluate(env, actor, s.deterministic, chunk_steps=chunk_steps)
+    # the critic's data: fresh episodes of the adopted actor's sampling policy, the policy whose V PPO needs
+    evaluate_critic = make_evaluate(env, actor, deterministic=False, record=True, chunk_steps=chunk_steps)
     critic_optimizer, update_critic = make_critic_update(networks.make_critic(cfg.network), cfg.ppo)
     swarm_cfg = swarm_config(s)
     algo = swarm.algorithm(swarm_cfg)
@@ -176,46 +182,41 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         return ev, ev.lengths.sum(), ev.simulated_steps.max() * positions.shape[0]
 
     def search(x0, unravel, log_std, key):
-        """Eq 6-21 from x0 for `swarm.iterations` evaluations (state.py's protocol), keeping the
-        episodes that earned gbest its fitness. Returns (final state, history, gbest's episodes)."""
-        k_init, k_run = jax.random.split(key)
-        state = algo.init(k_init, x0, swarm_cfg)
-        kept = no_episodes(env, s.episodes) if s.critic_update and not verified else None
+        """Eq 6-21 from x0 in Algorithm 1's order (as `swarm.state.run`): the start is evaluated,
+        then each of the `swarm.iterations` moves, the last one included. Returns (final state,
+        history [iterations + 1], row 0 the start)."""
+        k_first, k_rest = jax.random.split(key)
 
-        def body(carry, keys):
-            state, best_episodes = carry
-            k_eval, k_move = keys
+        def told(state, k_eval, mutated):
             ev, real, simulated = play(evaluate_fitness, state.positions, unravel, log_std, k_eval, s.episodes)
-            told = swarm.tell(state, -ev.returns.mean(axis=1))
-            # a new gbest is a particle that has just improved: its episodes are in this batch
-            improved = told.gbest_fitness < state.gbest_fitness
-            best = jnp.argmin(told.pbest_fitness)
-            best_episodes = jax.tree.map(lambda new, old: jnp.where(improved, new[best], old), ev.episodes,
-                                         best_episodes)
-            moved = algo.move(k_move, told, swarm_cfg)
-            history = {"gbest_fitness": told.gbest_fitness, "particle0_fitness": told.fitness[0],
-                       "mutated": moved.mutated, "env_steps": real, "env_steps_simulated": simulated}
-            return (moved, best_episodes), history
+            state = swarm.tell(state, -ev.returns.mean(axis=1))
+            return state, {"gbest_fitness": state.gbest_fitness, "particle0_fitness": state.fitness[0],
+                           "mutated": mutated, "env_steps": real, "env_steps_simulated": simulated}
 
-        (final, best_episodes), history = jax.lax.scan(
-            body, (state, kept), jax.random.split(k_run, (s.iterations, 2)))  # as state.run splits
-        return final, history, best_episodes
+        def body(state, keys):
+            k_move, k_eval = keys
+            moved = algo.move(k_move, state, swarm_cfg)
+            return told(moved, k_eval, moved.mutated)
 
-    def phase(params, critic_opt_state, key) -> Phase:
+        k_init, k_start = jax.random.split(k_first)
+        state, first = told(algo.init(k_init, x0, swarm_cfg), k_start, jnp.zeros((), bool))
+        final, rest = jax.lax.scan(body, state, jax.random.split(k_rest, (s.iterations, 2)))
+        return final, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+
+    def phase(params, critic_opt_state, key, critic_lr) -> Phase:
         swarmed, log_std = split_log_std(params["actor"])
         x0, unravel = ravel_pytree(swarmed)
-        k_search, k_verify = jax.random.split(key)  # `always` searches with `key` itself, as before `verified` existed
-        final, history, episodes = search(x0, unravel, log_std, k_search if verified else key)
+        k_search, k_verify, k_critic = jax.random.split(key, 3)
+        final, history = search(x0, unravel, log_std, k_search)
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
         real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
         nan = jnp.float32(jnp.nan)
         if verified:  # gbest (row 0) and the PPO actor (row 1) on the same fresh start states
-            ev, real_v, simulated_v = play(evaluate_verify, jnp.stack([final.gbest, x0]), unravel, log_std,
+            ev, real_v, simulated_v = play(evaluate_fitness, jnp.stack([final.gbest, x0]), unravel, log_std,
                                            k_verify, s.accept_episodes)
             returns = ev.returns.mean(axis=1)
             accepted = returns[0] > returns[1]
             x_new = jnp.where(accepted, final.gbest, x0)
-            episodes = jax.tree.map(lambda e: jnp.where(accepted, e[0], e[1]), ev.episodes)
             verified_gain = returns[0] - returns[1]
             real, simulated = real + real_v, simulated + simulated_v
         else:
@@ -223,8 +224,14 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         new_params = {**params, "actor": join_log_std(unravel(x_new), log_std)}
         loss_before = loss_after = nan
         if s.critic_update:
-            critic, critic_opt_state, loss_before, loss_after = update_critic(params["critic"], critic_opt_state,
-                                                                              episodes)
+            ev, real_c, simulated_c = play(evaluate_critic, x_new[None], unravel, log_std, k_critic,
+                                           s.critic_episodes)
+            real, simulated = real + real_c, simulated + simulated_c
+            if s.critic_adam == "reset":
+                critic_opt_state = critic_optimizer.init(params["critic"])
+            episodes = jax.tree.map(lambda e: e[0], ev.episodes)
+            critic, critic_opt_state, loss_before, loss_after = update_critic(
+                params["critic"], critic_opt_state, episodes, critic_lr)
             new_params["critic"] = critic
         metrics = {
             "swarm_start_return": -start_fitness,
@@ -244,8 +251,9 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         ppo_state, ppo_metrics = jax.lax.scan(lambda s, _: ppo_iteration(s), state.ppo, None, s.interval)
         swarm_key, k_phase = jax.random.split(state.swarm_key)
         critic_opt_state = state.critic_opt_state
-        if swarm_on:
-            result = phase(ppo_state.params, critic_opt_state, k_phase)
+        if swarm_on:  # the critic's steps at PPO's learning rate of the moment (annealed as PPO's)
+            result = phase(ppo_state.params, critic_opt_state, k_phase,
+                           learning_rate(ppo.update_count(ppo_state.opt_state)))
             ppo_state = ppo_state.replace(params=result.params)
             critic_opt_state, phase_metrics = result.critic_opt_state, result.metrics
         else:

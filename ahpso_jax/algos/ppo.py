@@ -118,13 +118,24 @@ def loss(params, minibatch, actor, critic, discrete: bool, p):
     return total, stats
 
 
+def learning_rate(p, num_iterations: int):
+    """PPO's learning rate as a function of Adam's update count: `p.lr`, falling linearly to 0
+    over the run's `num_iterations` if `p.anneal_lr` (`p` = the `ppo` config)."""
+    if not p.anneal_lr:
+        return lambda count: p.lr
+    updates_per_iteration = p.update_epochs * p.num_minibatches
+    return lambda count: p.lr * (1.0 - (count // updates_per_iteration) / num_iterations)
+
+
+def update_count(opt_state) -> jax.Array:
+    """How many Adam steps an optimiser state of `make_optimizer` has taken."""
+    return optax.tree_utils.tree_get(opt_state, "count", filtering=lambda path, _: "ScaleByAdamState" in str(path))
+
+
 def make_optimizer(cfg, num_iterations: int) -> optax.GradientTransformation:
-    """Adam with global-norm clipping; the learning rate falls linearly to 0 over the run if `anneal_lr`."""
+    """Adam with global-norm clipping, at `learning_rate` (linear decay to 0 if `anneal_lr`)."""
     p = cfg.ppo
-    lr = p.lr
-    if p.anneal_lr:
-        updates_per_iteration = p.update_epochs * p.num_minibatches
-        lr = lambda count: p.lr * (1.0 - (count // updates_per_iteration) / num_iterations)
+    lr = learning_rate(p, num_iterations) if p.anneal_lr else p.lr
     return optax.chain(optax.clip_by_global_norm(p.max_grad_norm), optax.adam(lr, eps=1e-5))
 
 
