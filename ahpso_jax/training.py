@@ -43,6 +43,7 @@ SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices, a synchron
 # nothing around it): a short run reports once per STEPS_PER_REPORT env steps a row, and at least
 # MIN_PROGRESS_REPORTS times. PureJaxRL's 5e5-step CartPole (~2.2 s): 326 reports cost 0.15-0.2 s, 61 0.07 s.
 STEPS_PER_REPORT = 16384
+EVAL_KEY = 0xE7A1  # `eval_every`'s start states: fold_in(PRNGKey(EVAL_KEY), segment), shared by all rows
 MIN_PROGRESS_REPORTS = 16
 
 
@@ -188,6 +189,7 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         return _segments(env, sweep_lib.view(cfg, values), n_iterations)[:2] if values else (init, segment)
 
     per_segment = n_iterations // n_segments
+    eval_segments = cfg.eval_every // per_segment  # 0: no evaluations during training
     chunk_segments = segments_per_chunk(cfg, n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
 
@@ -244,6 +246,8 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
                 state, metrics = jax.lax.cond(i < n_segments, step, lambda s: (s, skipped), state)
             else:
                 state, metrics = step(state)
+            if eval_segments:  # the deterministic return on fresh episodes, on every row's same start states
+                metrics["eval_return"] = evaluate_during(state, i)
             if "env_steps_swarm_phase" in metrics:  # float: a display count
                 swarm_steps = swarm_steps + metrics["env_steps_swarm_phase"].sum(0).astype(jnp.float32)
             if progress is not None:
@@ -269,6 +273,23 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
 
         carry, metrics = jax.lax.scan(body, carry, jnp.arange(length))
         return carry, flatten(metrics)  # [length * per_segment, local seeds]
+
+    def evaluate_during(state, i):
+        """`eval_return` [per_segment, local rows]: NaN but on the last iteration of every
+        `eval_segments`-th segment, where each row's actor plays `eval_episodes` deterministic
+        episodes from start states drawn from the segment's index alone: the same for every row,
+        algorithm and run, so evaluations pair across seeds and runs."""
+        rows = jax.tree.leaves(state)[0].shape[0]
+        key = jax.random.fold_in(jax.random.PRNGKey(EVAL_KEY), i)
+
+        def play(state):
+            return over_seeds(lambda st: evaluate(params_of(st)["actor"], key, cfg.eval_episodes).returns.mean(),
+                              state)
+
+        due = (((i + 1) % eval_segments == 0) | (i == n_segments - 1)) & (i < n_segments)
+        returns = jax.lax.cond(due, play, lambda _: jnp.full((rows,), jnp.nan), state)
+        last = jnp.arange(per_segment)[:, None] == per_segment - 1
+        return jnp.where(last, returns[None], jnp.nan)
 
     def finish_local(carry, keys):
         return over_seeds(lambda a: finish(*a), (carry.state, split_keys(keys)[1]))

@@ -154,7 +154,7 @@ def require_complete(run_dir: Path) -> None:
 # env_steps = env_steps_ppo + env_steps_swarm: real steps (the swarm's episodes up to their ends);
 # env_steps_swarm_simulated: the swarm's steps as computed (whole chunks of the batch)
 SHARED_COLUMNS = ("env_steps", "env_steps_ppo", "env_steps_swarm", "env_steps_swarm_simulated", "wall_time_s")
-METRIC_COLUMNS = ("return_mean", "episodes", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
+METRIC_COLUMNS = ("return_mean", "eval_return", "episodes", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
 
 
 def _cell(value) -> str:
