@@ -76,3 +76,73 @@ class _seeded:
 
     def __exit__(self, *exc):
         np.random.set_state(self.saved)
+
+
+# Robust learning-speed metrics. Curves are [iterations, seeds] (a column per seed, NaN where an
+# iteration ended no episode: forward-fill them first, `run_dir.forward_fill`), with the real env
+# steps so far [iterations, seeds] beside them. A first noisy crossing of a threshold flatters a
+# jumpy learner, so the time to a threshold counts only once the return *stays* there.
+
+
+def first_sustained(curve, threshold: float, window: int) -> np.ndarray:
+    """Per seed, the first iteration index i whose return is at or above `threshold` at every one
+    of iterations i .. i + window - 1, all inside the run; -1 if there is none. `window=1` is the
+    first crossing."""
+    x = np.asarray(curve, float)
+    if window < 1:
+        raise ValueError(f"window={window} must be >= 1")
+    above = np.nan_to_num(x, nan=-np.inf) >= threshold
+    n = x.shape[0]
+    out = np.full(x.shape[1], -1)
+    if n < window:
+        return out
+    # run[i] = how many of iterations i .. i + window - 1 are above: a sliding sum
+    counts = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), above]), axis=0)
+    held = (counts[window:] - counts[:-window]) == window  # [n - window + 1, seeds]
+    return np.where(held.any(axis=0), held.argmax(axis=0), -1)
+
+
+def return_at_budget(curve, env_steps, budget: float, window: int = 5) -> np.ndarray:
+    """Per seed, the mean return of the last `window` iterations that ended within `budget` real env
+    steps; NaN for a seed whose run ended before the budget (it has no number there) or whose
+    first iteration already spent more."""
+    x, steps = np.asarray(curve, float), np.asarray(env_steps, float)
+    out = np.full(x.shape[1], np.nan)
+    for s in range(x.shape[1]):
+        within = np.flatnonzero(steps[:, s] <= budget)
+        if len(within) and steps[-1, s] >= budget:
+            out[s] = np.nanmean(x[within[-window:], s]) if np.isfinite(x[within[-window:], s]).any() else np.nan
+    return out
+
+
+def mean_return_per_step(curve, env_steps, budget: float) -> np.ndarray:
+    """Per seed, the area under the return curve over real env steps [0, budget], divided by
+    `budget`: the return averaged over every env step spent (each iteration's return weighted by
+    the steps it took; before the first finished episode the return counts as 0). NaN for a seed
+    whose run ended before the budget."""
+    x, steps = np.nan_to_num(np.asarray(curve, float)), np.asarray(env_steps, float)
+    out = np.full(x.shape[1], np.nan)
+    for s in range(x.shape[1]):
+        if steps[-1, s] < budget:
+            continue
+        ends = np.minimum(steps[:, s], budget)
+        spans = np.diff(np.concatenate([[0.0], ends]))
+        out[s] = float((spans * x[:, s]).sum() / budget)
+    return out
+
+
+def paired_improvement(x, y, reps: int = REPS, seed: int = 0):
+    """Paired across shared seeds: the share of seeds where X scores higher than Y on the same
+    seed (ties count half), with a 95% percentile-bootstrap CI over seeds (pairs resampled
+    together). Seeds where either is NaN are dropped. Returns (point, low, high, pairs used)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if x.shape != y.shape:
+        raise ValueError(f"paired scores need the same seeds: shapes {x.shape} and {y.shape}")
+    keep = np.isfinite(x) & np.isfinite(y)
+    wins = (x[keep] > y[keep]) + 0.5 * (x[keep] == y[keep])
+    if not len(wins):
+        return np.nan, np.nan, np.nan, 0
+    rng = np.random.default_rng(seed)
+    boot = wins[rng.integers(0, len(wins), size=(reps, len(wins)))].mean(axis=1)
+    low, high = np.percentile(boot, [2.5, 97.5])
+    return float(wins.mean()), float(low), float(high), int(len(wins))

@@ -69,6 +69,10 @@ from ahpso_jax.train import run  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 FIGURES = {"fig5": ("cartpole", (400, 475)), "fig6": ("inverted_pendulum", (400, 450))}
+# PPO iterations between deterministic evaluations on fresh episodes (`eval_every`): ~29 a run
+EVAL_EVERY = {"fig5": 10, "fig6": 5}
+STAY_WINDOWS = (10, 20)  # W: a threshold counts once the training return stays there W iterations
+BUDGETS = (50_000, 150_000, 500_000, 1_500_000)  # real env steps, the swarm's included
 # The AHPSO-PPO runs pin deterministic_batching=true (a seed's run is then the same at any seed or
 # device count: rerun one seed alone to look at it); PPO's and DDPG's keep the vmapped default.
 HYBRID = ["algo=ahpso_ppo", "deterministic_batching=true"]
@@ -105,7 +109,7 @@ def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir:
         return np.array([[float(r[name]) if r[name] != "" else np.nan for r in rows if r["seed"] == s] for s in ids]).T
 
     return summary, {"return": column("return_mean"), "env_steps": column("env_steps"),
-                     "wall": column("wall_time_s")}
+                     "wall": column("wall_time_s"), "eval": column("eval_return")}
 
 
 def same_steps_budget(hybrid: dict, cfg_overrides: list[str], env: str) -> str:
@@ -116,28 +120,36 @@ def same_steps_budget(hybrid: dict, cfg_overrides: list[str], env: str) -> str:
     return f"total_timesteps={steps}"
 
 
-def first_reach(filled: np.ndarray, threshold: float) -> np.ndarray:
-    """Per seed, the index of the first iteration at or above `threshold`; -1 if never."""
-    hit = filled >= threshold
-    return np.where(hit.any(axis=0), hit.argmax(axis=0), -1)
+def per_seed_numbers(summary: dict, curves: dict, thresholds, budgets) -> dict:
+    """The table's per-seed numbers.
 
-
-def per_seed_numbers(summary: dict, curves: dict, thresholds) -> dict:
-    """The table's per-seed numbers. A seed that never reaches a threshold counts one PPO
-    iteration past its run's end (the three algorithms' runs are equally long) and its run's
-    last env steps and seconds: lower bounds."""
+    Time to a threshold three ways: the first iteration whose training return reaches it, and the
+    first from which it *stays* there for W = 10 and W = 20 iterations (`stats.first_sustained`).
+    A seed that never gets there counts one PPO iteration past its run's end and its run's last
+    env steps and seconds: lower bounds. At each real-env-step budget: the training return (mean of
+    the last 5 iterations within it), the return averaged over every env step spent up to it (area
+    under the curve per step), and the deterministic evaluation return (fresh episodes, the last
+    evaluation within it); NaN where a run ended before the budget.
+    """
     filled = forward_fill(curves["return"])
+    evals = forward_fill(curves["eval"])
     out = {"final_return": np.array(summary["final_return"]), "mean_training_return": np.nanmean(filled, axis=0),
+           "mean_eval_return": np.nanmean(curves["eval"], axis=0),
            "env_steps_total": np.array(summary["env_steps_per_seed"], float)}
     n, seeds = filled.shape
     for t in thresholds:
-        i = first_reach(filled, t)
-        reached = i >= 0
-        last = np.where(reached, i, n - 1)
-        out[f"reached_{t}"] = reached.astype(float)
-        out[f"iterations_to_{t}"] = np.where(reached, i + 1, n + 1).astype(float)  # 1-based
-        out[f"env_steps_to_{t}"] = curves["env_steps"][last, np.arange(seeds)]
-        out[f"s_to_{t}"] = curves["wall"][last, np.arange(seeds)]
+        for window, name in ((1, "first"), *((w, f"stay{w}") for w in STAY_WINDOWS)):
+            i = stats.first_sustained(filled, t, window)
+            reached = i >= 0
+            last = np.where(reached, i, n - 1)
+            out[f"reached_{name}_{t}"] = reached.astype(float)
+            out[f"iterations_{name}_{t}"] = np.where(reached, i + 1, n + 1).astype(float)  # 1-based
+            out[f"env_steps_{name}_{t}"] = curves["env_steps"][last, np.arange(seeds)]
+            out[f"s_{name}_{t}"] = curves["wall"][last, np.arange(seeds)]
+    for b in budgets:
+        out[f"return_at_{b}"] = stats.return_at_budget(filled, curves["env_steps"], b)
+        out[f"return_per_step_{b}"] = stats.mean_return_per_step(filled, curves["env_steps"], b)
+        out[f"eval_at_{b}"] = stats.return_at_budget(evals, curves["env_steps"], b, window=1)
     return out
 
 
@@ -146,45 +158,74 @@ def fmt(triple, digits=0) -> str:
     return f"{point:,.{digits}f} [{lo:,.{digits}f}, {hi:,.{digits}f}]"
 
 
-def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict, thresholds, reps: int) -> str:
-    ci = lambda x: stats.iqm_ci(x, reps=reps)  # noqa: E731
-    lines = [f"# {env}: PPO, AHPSO-PPO, DDPG and the ablations, {seeds} seeds, shipped defaults; "
-             "IQM [95% CI] across seeds", "",
-             "| run | final return | mean training return over the run | " + " | ".join(
-                 f"to {t}: seeds reached, PPO iterations, real env steps, s" for t in thresholds)
-             + " | real env steps per seed | train s |",
-             "|---|---|---|" + "---|" * len(thresholds) + "---|---|"]
-    for name, num in numbers.items():
-        cells = [fmt(ci(num["final_return"])), fmt(ci(num["mean_training_return"]))]
-        for t in thresholds:
-            cells.append(f"{int(num[f'reached_{t}'].sum())}/{seeds}, {fmt(ci(num[f'iterations_to_{t}']))}, "
-                         f"{fmt(ci(num[f'env_steps_to_{t}']))}, {fmt(ci(num[f's_to_{t}']), 1)}")
-        cells += [f"{np.mean(num['env_steps_total']):,.0f}", f"{summaries[name]['train_time_s']:.1f}"]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict, thresholds, budgets,
+                reps: int) -> str:
+    def ci(x, digits=0):  # IQM [95% CI] over the seeds that have a number
+        x = np.asarray(x, float)
+        x = x[np.isfinite(x)]
+        return "n/a" if len(x) == 0 else fmt(stats.iqm_ci(x, reps=reps), digits) + ("" if len(x) == seeds else
+                                                                                    f" ({len(x)} seeds)")
 
-    def p_better(a, b):  # P(a seed of `a` beats a seed of `b`) [CI], ties count half
-        p = stats.probability_of_improvement(a, b, reps=reps)
-        return f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]"
+    def paired(a, b):  # share of shared seeds where `a` beats `b` [95% CI]; ties count half
+        point, lo, hi, n = stats.paired_improvement(a, b, reps=reps)
+        return "n/a" if n == 0 else f"{point:.2f} [{lo:.2f}, {hi:.2f}]" + ("" if n == seeds else f" ({n} seeds)")
+
+    kinds = [("first", "first crossing")] + [(f"stay{w}", f"stays {w} iterations") for w in STAY_WINDOWS]
+    lines = [f"# {env}: PPO, AHPSO-PPO, DDPG and the ablations, {seeds} seeds (0-{seeds - 1}, shared), shipped "
+             "defaults; IQM [95% CI] across seeds", "",
+             "## Returns", "",
+             "| run | final return | mean training return over the run | mean deterministic evaluation return "
+             "over the run | real env steps per seed | train s |", "|---|---|---|---|---|---|"]
+    for name, num in numbers.items():
+        lines.append(f"| {name} | {ci(num['final_return'])} | {ci(num['mean_training_return'])} | "
+                     f"{ci(num['mean_eval_return'])} | {np.mean(num['env_steps_total']):,.0f} | "
+                     f"{summaries[name]['train_time_s']:.1f} |")
+    for t in thresholds:
+        lines += ["", f"## To a training return of {t}: seeds that got there, PPO iterations, real env steps, "
+                  "seconds (a seed that never did counts its run's end: lower bounds)", "",
+                  "| run | " + " | ".join(label for _, label in kinds) + " |", "|---|" + "---|" * len(kinds)]
+        for name, num in numbers.items():
+            cells = [f"{int(num[f'reached_{k}_{t}'].sum())}/{seeds}, {ci(num[f'iterations_{k}_{t}'])} it, "
+                     f"{ci(num[f'env_steps_{k}_{t}'])} steps, {ci(num[f's_{k}_{t}'], 1)} s" for k, _ in kinds]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "## At fixed real-env-step budgets (the swarm's steps count): training return (mean of the last 5 "
+              "iterations within the budget) / return averaged over every step spent (area under the curve "
+              "per step) / deterministic evaluation return; n/a where no seed's run lasted that long", "",
+              "| run | " + " | ".join(f"{b:,}" for b in budgets) + " |", "|---|" + "---|" * len(budgets)]
+    for name, num in numbers.items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{ci(num[f'return_at_{b}'])} / {ci(num[f'return_per_step_{b}'])} / {ci(num[f'eval_at_{b}'])}"
+            for b in budgets) + " |")
 
     ppo = numbers["ppo"]
-    lines += ["", "Probability that a seed of the run beats a PPO seed (ties count half), [95% CI]; "
-              "fewer iterations or env steps to a threshold count as better:", "",
-              "| run | final return | mean training return | " + " | ".join(
-                  f"fewer iterations to {t} | fewer real env steps to {t}" for t in thresholds) + " |",
-              "|---|---|---|" + "---|---|" * len(thresholds)]
+    lines += ["", "## Paired against PPO on the same seeds: the share of seeds on which the run does better than "
+              "PPO's run of that seed, [95% bootstrap CI over seeds]; ties count half; above 0.5 favours the run", "",
+              "| run | final return | " + " | ".join(f"fewer iterations to stay at {t} ({STAY_WINDOWS[-1]})"
+                                                    f" | fewer env steps to stay at {t} ({STAY_WINDOWS[-1]})"
+                                                    for t in thresholds)
+              + " | " + " | ".join(f"training return at {b:,} | area per step to {b:,}" for b in budgets) + " |",
+              "|---|---|" + "---|---|" * len(thresholds) + "---|---|" * len(budgets)]
+    stay = f"stay{STAY_WINDOWS[-1]}"
     for name, num in numbers.items():
         if name == "ppo":
             continue
-        cells = [p_better(num["final_return"], ppo["final_return"]),
-                 p_better(num["mean_training_return"], ppo["mean_training_return"])]
+        cells = [paired(num["final_return"], ppo["final_return"])]
         for t in thresholds:
-            cells += [p_better(-num[f"iterations_to_{t}"], -ppo[f"iterations_to_{t}"]),
-                      p_better(-num[f"env_steps_to_{t}"], -ppo[f"env_steps_to_{t}"])]
+            cells += [paired(-num[f"iterations_{stay}_{t}"], -ppo[f"iterations_{stay}_{t}"]),
+                      paired(-num[f"env_steps_{stay}_{t}"], -ppo[f"env_steps_{stay}_{t}"])]
+        for b in budgets:
+            cells += [paired(num[f"return_at_{b}"], ppo[f"return_at_{b}"]),
+                      paired(num[f"return_per_step_{b}"], ppo[f"return_per_step_{b}"])]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if SAME_STEPS in numbers and "ahpso_ppo" in numbers:
+        same, hybrid = numbers[SAME_STEPS], numbers["ahpso_ppo"]
+        lines += ["", f"AHPSO-PPO against PPO given its env steps ({SAME_STEPS}), paired: "
+                  + "; ".join(f"training return at {b:,}: {paired(hybrid[f'return_at_{b}'], same[f'return_at_{b}'])}"
+                              for b in budgets) + "."]
 
-    lines += ["", "The swarm's phases (all seeds together): how often gbest beat the PPO actor on its own fitness "
+    lines += ["", "## The swarm's phases (all seeds together): how often gbest beat the PPO actor on its own fitness "
               "episodes, by how much, how often it was adopted, and under `verified` the gain that held on "
-              "fresh episodes:", "",
+              "fresh episodes", "",
               "| run | phases per seed | gbest beat the actor | mean gain per phase | adopted | "
               "mean gain on fresh episodes |", "|---|---|---|---|---|---|"]
     for name, summary in summaries.items():
@@ -209,25 +250,27 @@ def write_csvs(out: Path, numbers: dict, curves: dict) -> None:
     points = min(c["return"].shape[0] for c in curves.values())
     with open(out / "curves.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["run", "seed", "iteration", "env_steps", "wall_time_s", "return_mean"])
+        w.writerow(["run", "seed", "iteration", "env_steps", "wall_time_s", "return_mean", "eval_return"])
         for name, c in curves.items():
             n = c["return"].shape[0]
             stride = -(-n // points)  # a longer run keeps every stride-th iteration and its last
             rows = sorted(set(range(stride - 1, n, stride)) | {n - 1})
             for s in range(c["return"].shape[1]):
                 for i in rows:
-                    r = c["return"][i, s]
+                    r, e = c["return"][i, s], c["eval"][i, s]
                     w.writerow([name, s, i + 1, int(c["env_steps"][i, s]), f"{c['wall'][i, s]:.2f}",
-                                "" if np.isnan(r) else f"{r:.1f}"])
+                                "" if np.isnan(r) else f"{r:.1f}", "" if np.isnan(e) else f"{e:.1f}"])
 
 
 def plot(path: Path, title: str, curves: dict, thresholds, reps: int, max_iteration: int) -> None:
+    """Mean training return (95% CI) per PPO iteration, real env step and second, and the
+    deterministic evaluation return (IQM, 95% CI) per real env step."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), dpi=80)
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.2), dpi=80)
     for name, c in curves.items():
         filled = forward_fill(c["return"])
         point, lo, hi = stats.interval(filled.T, stats.mean, reps=reps)
@@ -235,16 +278,23 @@ def plot(path: Path, title: str, curves: dict, thresholds, reps: int, max_iterat
         for ax, x in zip(axes, xs):
             (line,) = ax.plot(x, point, lw=1.3, label=name)
             ax.fill_between(x, lo, hi, alpha=0.18, color=line.get_color())
+        rows = np.flatnonzero(np.isfinite(c["eval"]).all(axis=1))
+        if len(rows):
+            point, lo, hi = stats.iqm_ci(c["eval"][rows].T, reps=reps)
+            x = np.mean(c["env_steps"][rows], axis=1)
+            axes[3].plot(x, point, lw=1.3, marker="o", ms=2.5, color=line.get_color(), label=name)
+            axes[3].fill_between(x, lo, hi, alpha=0.18, color=line.get_color())
     for ax, label in zip(axes, ("PPO iteration (the paper's epochs)", "real env steps (mean over seeds)",
-                                "wall-clock (s)")):
+                                "wall-clock (s)", "real env steps (mean over seeds)")):
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
         for t in thresholds:
             ax.axhline(t, color="k", lw=0.5, ls=":")
     axes[0].set_xlim(0, max_iteration)
-    axes[1].set_xscale("log")
-    axes[2].set_xscale("log")
+    for ax in axes[1:]:
+        ax.set_xscale("log")
     axes[0].set_ylabel("training return, mean (95% CI)")
+    axes[3].set_ylabel("deterministic evaluation return, IQM (95% CI)")
     axes[0].legend(loc="lower right", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
@@ -336,7 +386,7 @@ def main(argv=None):
     seeds = 2 if args.quick else args.seeds
     out = args.out or RESULTS / f"{args.figure}_{env}"
     out.mkdir(parents=True, exist_ok=True)
-    extra = QUICK if args.quick else []
+    extra = (QUICK if args.quick else []) + [f"eval_every={EVAL_EVERY[args.figure]}"]
     runs = {**MAIN, **{a: ABLATIONS[a] for a in ablations}}
     summaries, curves = {}, {}
     for name, overrides in runs.items():
@@ -350,7 +400,7 @@ def main(argv=None):
     episodes = 4 if args.quick else ROBUSTNESS_EPISODES
     robust = robustness({name: out / "runs" / name for name in MAIN}, perturbations, episodes)
     shutil.rmtree(out / "runs")  # what the tables need is in the CSVs
-    numbers = {name: per_seed_numbers(summaries[name], curves[name], thresholds) for name in runs}
+    numbers = {name: per_seed_numbers(summaries[name], curves[name], thresholds, BUDGETS) for name in runs}
     write_csvs(out, numbers, curves)
     main_length = curves["ppo"]["return"].shape[0]
     plot(out / "figure.png", f"{env}: PPO, AHPSO-PPO and DDPG, {seeds} seeds",
@@ -358,7 +408,7 @@ def main(argv=None):
     if ablations:
         plot(out / "ablations.png", f"{env}: AHPSO-PPO, PPO and the ablations, {seeds} seeds",
              {name: curves[name] for name in runs if name != "ddpg"}, thresholds, min(reps, 1000), main_length)
-    md = write_table(out / "table.md", env, seeds, numbers, summaries, thresholds, reps)
+    md = write_table(out / "table.md", env, seeds, numbers, summaries, thresholds, BUDGETS, reps)
     md += "\n" + write_robustness(out, env, seeds, robust, perturbations, episodes, reps)
     (out / "timing.json").write_text(json.dumps(
         {a: {k: s[k] for k in ("compile_time_s", "train_time_s", "wall_time_s")} for a, s in summaries.items()},

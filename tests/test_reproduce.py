@@ -21,7 +21,11 @@ def test_quick_fig5_writes_figure_table_and_per_seed_csvs(tmp_path):
     table = (out / "table.md").read_text()
     for name in runs:
         assert f"| {name} |" in table
-    assert "Probability that a seed of the run beats a PPO seed" in table
+    assert "Paired against PPO on the same seeds" in table
+    for t in (400, 475):  # the robust metrics beside the first crossing
+        assert f"## To a training return of {t}" in table
+    assert "stays 10 iterations" in table and "stays 20 iterations" in table
+    assert "## At fixed real-env-step budgets" in table and "| 50,000 |" in table
     rows = list(csv.DictReader(open(out / "per_seed.csv")))
     assert [(r["run"], r["seed"]) for r in rows] == [(a, s) for a in runs for s in "01"]
     assert all(0 < float(r["final_return"]) <= 50 for r in rows)  # max_episode_steps=50 in --quick
@@ -34,6 +38,13 @@ def test_quick_fig5_writes_figure_table_and_per_seed_csvs(tmp_path):
     hybrid = [r for r in curves if r["run"] == "ahpso_ppo" and r["seed"] == "0"]
     ppo = [r for r in curves if r["run"] == "ppo" and r["seed"] == "0"]
     assert int(hybrid[-1]["env_steps"]) > int(ppo[-1]["env_steps"])  # the swarm's real steps are counted
+    # the deterministic evaluations during training: every 10th PPO iteration and the last
+    evals = [r for r in ppo if r["eval_return"] != ""]
+    assert [int(r["iteration"]) for r in evals] == [10, 16] and all(0 < float(r["eval_return"]) <= 50 for r in evals)
+    numbers = {r["run"]: r for r in rows if r["seed"] == "0"}
+    assert 0 < float(numbers["ppo"]["mean_eval_return"]) <= 50
+    for run in runs:  # staying above a threshold can never come before first reaching it
+        assert float(numbers[run]["iterations_stay10_400"]) >= float(numbers[run]["iterations_first_400"])
 
     robust = list(csv.DictReader(open(out / "robustness.csv")))  # the final policies of the three algorithms
     settings = [("pole_length_scale", "1.0"), ("pole_length_scale", "0.5"), ("obs_noise", "0.0"), ("obs_noise", "0.1")]

@@ -46,3 +46,42 @@ def test_mean_ci_covers_the_true_mean_about_95_percent_of_the_time():
     hits = [lo <= 0.0 <= hi for lo, hi in
             (stats.interval(rng.normal(size=16), stats.mean, reps=500, seed=i)[1:] for i in range(200))]
     assert 0.85 <= np.mean(hits) <= 0.99, np.mean(hits)
+
+
+def test_first_sustained_waits_for_the_return_to_stay():
+    # seed 0 touches 10 at iteration 1, falls, then holds from 4; seed 1 holds only at the very end
+    curve = np.array([[0, 0], [10, 0], [3, 0], [np.nan, 0], [10, 0], [11, 0], [12, 10], [10, 10]], float)
+    curve[3, 0] = 3.0  # a NaN counts as below (fill NaNs first where that is meant)
+    np.testing.assert_array_equal(stats.first_sustained(curve, 10, 1), [1, 6])
+    np.testing.assert_array_equal(stats.first_sustained(curve, 10, 3), [4, -1])  # 2 iterations left: not held
+    np.testing.assert_array_equal(stats.first_sustained(curve, 10, 2), [4, 6])
+    np.testing.assert_array_equal(stats.first_sustained(curve, 10, 9), [-1, -1])  # longer than the run
+
+
+def test_return_at_budget_and_per_step_area():
+    curve = np.array([[1.0, 1.0], [2.0, np.nan], [3.0, 5.0], [4.0, 5.0]])
+    steps = np.array([[10, 100], [20, 200], [30, 300], [40, 400]], float)
+    # budget 25: seed 0's iterations within it are the first two (mean 1.5 over window 2); seed 1's first
+    # iteration spent 100 > 25 steps: no number
+    np.testing.assert_array_equal(stats.return_at_budget(curve, steps, 25, window=2), [1.5, np.nan])
+    np.testing.assert_array_equal(stats.return_at_budget(curve, steps, 40, window=1), [4.0, np.nan])  # seed 1 ended at 400 >= 40
+    np.testing.assert_array_equal(stats.return_at_budget(curve, steps, 300, window=2), [np.nan, 5.0])  # seed 0 ended at 40
+    # area per step over [0, 30]: (10 * 1 + 10 * 2 + 10 * 3) / 30 = 2; seed 1 [0, 300]: (100*1 + 0 + 100*5) / 300
+    np.testing.assert_allclose(stats.mean_return_per_step(curve, steps, 30)[0], 2.0)
+    np.testing.assert_allclose(stats.mean_return_per_step(curve, steps, 300)[1], 2.0)
+    assert np.isnan(stats.mean_return_per_step(curve, steps, 45)[0])  # seed 0's run ended at 40
+
+
+def test_paired_improvement_pairs_seeds():
+    x = np.array([1.0, 2, 3, 4, 5, 6, 7, 8])
+    y = x - 0.5  # every seed of X beats its own seed of Y, though the two sets overlap almost wholly
+    point, lo, hi, n = stats.paired_improvement(x, y, reps=500)
+    assert (point, lo, hi, n) == (1.0, 1.0, 1.0, 8)
+    assert stats.probability_of_improvement(x, y, reps=200)[0] < 0.6  # unpaired, the same numbers look even
+    tied = stats.paired_improvement(x, x, reps=200)
+    assert tied[:3] == (0.5, 0.5, 0.5)
+    half = stats.paired_improvement(x, np.where(np.arange(8) % 2 == 0, x + 1, x - 1), reps=2000)
+    assert half[0] == 0.5 and half[1] < 0.5 < half[2]
+    y_nan = y.copy()
+    y_nan[0] = np.nan
+    assert stats.paired_improvement(x, y_nan, reps=100)[3] == 7  # a seed without a number on either side drops out

@@ -1,0 +1,174 @@
+"""Does AHPSO-PPO hold a solved task as PPO does? The instability after solving, and its cause.
+
+    cd experiments && python stability.py                       # inverted pendulum, 8 seeds, ~15 min on 2 cores
+    python stability.py --env cartpole --seeds 8
+    python stability.py --quick --out DIR                       # tiny budgets: what the tests run
+
+Trains, on the same seeds (0..N-1, shipped defaults, `deterministic_batching=true`
+for the hybrids so a seed reruns alone to the same run):
+- `ppo`;
+- `ahpso_ppo`: the hybrid's defaults;
+- `ahpso_ppo:unbounded_mutation`: eq 21 as the paper writes it, the Cauchy
+  jump added after the velocity clamp with no bound of its own
+  (`swarm.bounded_mutation=false`): the suspected cause;
+- `ahpso_ppo:no_critic`: no critic update from the phase;
+- `ahpso_ppo:stochastic`: fitness from the sampling policy (`swarm.deterministic=false`).
+
+For each seed it reports, over the last 60% of the PPO iterations (after
+PPO itself has solved the task on the shipped defaults): the share of
+iterations whose training return is below `--below` (90% of the cap), the
+mean training return there, and from the final actor the largest
+|weight| (PPO's own stay near 1) and the log-std of its Gaussian. Across
+seeds: IQM [95% CI], and the share of seeds on which the run holds at least
+as well as PPO's run of the same seed (paired; ties count half, so 0.5 is "as PPO").
+
+Writes `experiments/results/stability_<env>.md`, `.csv` (per seed) and `.png`
+(mean training return per PPO iteration, 95% CI).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+from pathlib import Path
+
+from ahpso_jax import host_devices
+
+host_devices.split_cpu()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ahpso_jax import config, stats  # noqa: E402
+from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
+from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
+from ahpso_jax.train import run  # noqa: E402
+from ahpso_jax.training import make_env  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results"
+HYBRID = ["algo=ahpso_ppo", "deterministic_batching=true"]
+RUNS = {
+    "ppo": ["algo=ppo"],
+    "ahpso_ppo": HYBRID,
+    "ahpso_ppo:unbounded_mutation": HYBRID + ["swarm.bounded_mutation=false"],
+    "ahpso_ppo:no_critic": HYBRID + ["swarm.critic_update=false"],
+    "ahpso_ppo:stochastic": HYBRID + ["swarm.deterministic=false"],
+}
+QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
+         "swarm.iterations=2"]
+LATE = 0.4  # the late part of a run: from 40% of its PPO iterations to the end
+
+
+def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path):
+    """(returns [iterations, seeds], final actor params with a leading seed axis)."""
+    shutil.rmtree(run_dir, ignore_errors=True)
+    cfg = config.load([f"env={env}", f"num_seeds={seeds}", "seed=0", "progress=false", "checkpoint_every=0"]
+                      + extra + overrides)
+    run(cfg, run_dir)
+    rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
+    returns = np.array([[float(r["return_mean"]) if r["return_mean"] else np.nan for r in rows if r["seed"] == str(s)]
+                        for s in range(seeds)]).T
+    actor = run_dir_lib.load_params(run_dir / run_dir_lib.PARAMS_FILE)["actor"]
+    return forward_fill(returns), actor, cfg
+
+
+def per_seed(returns: np.ndarray, actor, below: float) -> dict:
+    n = returns.shape[0]
+    late = returns[int(LATE * n):]
+    weights = {k: v for k, v in actor["params"].items() if k != "log_std"}
+    largest = np.max([np.abs(np.asarray(w)).reshape(np.asarray(w).shape[0], -1).max(axis=1)
+                      for w in jax.tree.leaves(weights)], axis=0)
+    log_std = np.asarray(actor["params"]["log_std"]).reshape(returns.shape[1], -1)[:, 0] \
+        if "log_std" in actor["params"] else np.full(returns.shape[1], np.nan)
+    return {"late_share_below": (late < below).mean(axis=0), "late_mean_return": late.mean(axis=0),
+            "largest_weight": largest, "log_std": log_std}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="inverted_pendulum", choices=["inverted_pendulum", "cartpole"])
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--quick", action="store_true", help="tiny budgets and 2 seeds (the tests)")
+    ap.add_argument("--out", type=Path, help="output folder (default experiments/results)")
+    args = ap.parse_args(argv)
+    seeds = 2 if args.quick else args.seeds
+    extra = QUICK if args.quick else []
+    out = args.out or RESULTS
+    out.mkdir(parents=True, exist_ok=True)
+    curves, numbers = {}, {}
+    for name, overrides in RUNS.items():
+        returns, actor, cfg = train(args.env, overrides, seeds, extra, out / "runs" / name.replace(":", "-"))
+        below = 0.9 * make_env(cfg).max_episode_steps  # the cap of these tasks: one reward a step
+        curves[name], numbers[name] = returns, per_seed(returns, actor, below)
+        print(name, {k: np.round(v, 2).tolist() for k, v in numbers[name].items()}, flush=True)
+    shutil.rmtree(out / "runs")
+    reps = 200 if args.quick else stats.REPS
+    write(out, args.env, seeds, curves, numbers, below, reps)
+
+
+def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, below: float, reps: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stem = out / f"stability_{env}"
+    with open(stem.with_suffix(".csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        keys = list(next(iter(numbers.values())))
+        w.writerow(["run", "seed", *keys])
+        for name, num in numbers.items():
+            w.writerows([name, s, *(f"{num[k][s]:.6g}" for k in keys)] for s in range(seeds))
+
+    def ci(x, digits=2):
+        x = np.asarray(x, float)
+        x = x[np.isfinite(x)]
+        if not len(x):
+            return "n/a"
+        point, lo, hi = stats.iqm_ci(x, reps=reps)
+        return f"{point:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+    ppo = numbers["ppo"]
+    n = curves["ppo"].shape[0]
+    lines = [f"# {env}: does the return stay up once the task is solved? {seeds} seeds (0-{seeds - 1}), shipped "
+             f"defaults; IQM [95% CI] across seeds", "",
+             f"Over PPO iterations {int(LATE * n) + 1}-{n} (the last {1 - LATE:.0%}): the share of iterations whose "
+             f"training return is below {below:g}, and the mean training return; from the final actor, the "
+             "largest |weight| (log-std left out) and the Gaussian's log-std. Paired against PPO: the share of seeds on "
+             "which the run's late share below is lower than PPO's on the same seed, ties counting half [95% CI]: "
+             "0.5 holds as PPO does, below 0.5 holds worse.", "",
+             "| run | share of late iterations below | late mean training return | largest |weight| | log-std | "
+             "paired against PPO |", "|---|---|---|---|---|---|"]
+    for name, num in numbers.items():
+        p = None if name == "ppo" else stats.paired_improvement(-num["late_share_below"], -ppo["late_share_below"],
+                                                                 reps=reps)
+        paired = "" if p is None else f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]"
+        lines.append(f"| {name} | {ci(num['late_share_below'])} | {ci(num['late_mean_return'], 0)} | "
+                     f"{ci(num['largest_weight'], 1)} | {ci(num['log_std'])} | {paired} |")
+    lines += ["", "Per seed, the share of late iterations below:", "",
+              "| run | " + " | ".join(str(s) for s in range(seeds)) + " |", "|---|" + "---|" * seeds]
+    for name, num in numbers.items():
+        lines.append(f"| {name} | " + " | ".join(f"{x:.2f}" for x in num["late_share_below"]) + " |")
+    md = "\n".join(lines) + "\n"
+    stem.with_suffix(".md").write_text(md)
+    fig, ax = plt.subplots(figsize=(8, 4.2), dpi=80)
+    for name, returns in curves.items():
+        point, lo, hi = stats.interval(returns.T, stats.mean, reps=min(reps, 1000))
+        x = np.arange(1, len(point) + 1)
+        (line,) = ax.plot(x, point, lw=1.3, label=name)
+        ax.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
+    ax.axhline(below, color="k", lw=0.5, ls=":")
+    ax.set_xlabel("PPO iteration")
+    ax.set_ylabel("training return, mean (95% CI)")
+    ax.set_title(f"{env}: {seeds} seeds")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(stem.with_suffix(".png"))
+    plt.close(fig)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
