@@ -72,7 +72,9 @@ def test_swarm_on_changes_the_run_and_is_traced_once_with_seeds_vmapped():
 
 
 def fixed_length_returns(env, actor, params, key, num_episodes, deterministic):
-    """The evaluation as it was before early stopping: one masked scan of max_episode_steps."""
+    """The evaluation as it was before early stopping: one masked scan of max_episode_steps.
+    Returns each episode's return, length, whether it ended by termination, and the observation
+    its last step reached (before the reset)."""
     k_reset, k_run = jax.random.split(key)
     start = jax.vmap(env.reset)(jax.random.split(k_reset, num_episodes))
     size = env.num_actions if env.discrete else env.action_size
@@ -80,35 +82,47 @@ def fixed_length_returns(env, actor, params, key, num_episodes, deterministic):
                                                              env.discrete)
 
     def step(carry, noise):
-        state, alive, total, length = carry
+        state, alive, total, length, terminated, final_obs = carry
         out = actor.apply(params, state.obs)
         action = networks.mode(out, env.discrete) if noise is None else networks.sample_with_noise(
             noise, out, env.discrete)
         state, so = jax.vmap(env.step_with_reset)(state, action, start)
-        return (state, alive & ~so.done, total + jnp.where(alive, so.reward, 0.0), length + alive), None
+        ends = alive & so.done
+        terminated = jnp.where(ends, so.terminated, terminated)
+        final_obs = jnp.where(ends[:, None], so.final_obs, final_obs)
+        return (state, alive & ~so.done, total + jnp.where(alive, so.reward, 0.0), length + alive, terminated,
+                final_obs), None
 
-    init = (start, jnp.ones(num_episodes, bool), jnp.zeros(num_episodes), jnp.zeros(num_episodes, jnp.int32))
-    (_, _, total, length), _ = jax.lax.scan(step, init, noise, length=env.max_episode_steps)
-    return total, length
+    init = (start, jnp.ones(num_episodes, bool), jnp.zeros(num_episodes), jnp.zeros(num_episodes, jnp.int32),
+            jnp.zeros(num_episodes, bool), jnp.zeros((num_episodes, env.obs_size)))
+    (_, _, total, length, terminated, final_obs), _ = jax.lax.scan(step, init, noise, length=env.max_episode_steps)
+    return total, length, terminated, final_obs
 
 
-@pytest.mark.parametrize("env_name, deterministic, chunks", [
-    ("cartpole", True, (7, 10, 60)), ("cartpole", False, (7, 10, 60)), ("inverted_pendulum", False, (7,))])
-def test_early_stopping_evaluation_equals_the_fixed_length_one(env_name, deterministic, chunks):
+@pytest.mark.parametrize("env_name, deterministic, limit, chunks", [
+    ("cartpole", True, 10, (3, 7, 60)), ("cartpole", False, 20, (3, 7, 60)), ("inverted_pendulum", False, 7, (3,))])
+def test_early_stopping_evaluation_equals_the_fixed_length_one(env_name, deterministic, limit, chunks):
     """Stopping once every episode has ended changes no return, for any chunk size (7 does not
-    divide 60); `lengths` count each episode up to its end; `simulated_steps` whole chunks."""
-    env = training.make_env(config.load([f"env={env_name}", "max_episode_steps=60"]))
+    divide the limits); `lengths` count each episode up to its end; `simulated_steps` whole chunks;
+    the recorded episodes say how each ended (termination or the time limit) and where, as the
+    fixed-length scan does, with episodes that end both ways (each limit cuts some of this fresh
+    actor's episodes and not others)."""
+    env = training.make_env(config.load([f"env={env_name}", f"max_episode_steps={limit}"]))
     actor = networks.make_actor(env, config.load([f"env={env_name}"]).network)
     params = actor.init(jax.random.PRNGKey(3), jnp.zeros(env.obs_size))
     key = jax.random.PRNGKey(5)
-    ref_returns, ref_lengths = jax.jit(lambda p, k: fixed_length_returns(env, actor, p, k, 6, deterministic))(
-        params, key)
+    ref_returns, ref_lengths, ref_terminated, ref_final = jax.jit(
+        lambda p, k: fixed_length_returns(env, actor, p, k, 6, deterministic))(params, key)
+    assert ref_terminated.any() and not ref_terminated.all(), ref_lengths  # both ways of ending occur
     for chunk in chunks:
         ev = jax.jit(lambda p, k: make_evaluate(env, actor, deterministic, record=True, chunk_steps=chunk)(p, k, 6))(
             params, key)
         np.testing.assert_array_equal(ev.returns, ref_returns)
         np.testing.assert_array_equal(ev.lengths, ref_lengths)
-        assert int(ev.simulated_steps) == -(-int(ref_lengths.max()) // chunk) * chunk * 6
+        np.testing.assert_array_equal(ev.episodes.terminated, ref_terminated)
+        np.testing.assert_array_equal(ev.episodes.final_obs, ref_final)
+        c = min(chunk, limit)  # a chunk never exceeds the episode limit
+        assert int(ev.simulated_steps) == -(-int(ref_lengths.max()) // c) * c * 6
         np.testing.assert_array_equal(ev.episodes.valid.sum(axis=0), ref_lengths)
         np.testing.assert_array_equal((ev.episodes.reward * ev.episodes.valid).sum(axis=0), ref_returns)
         assert (ev.episodes.done * ev.episodes.valid).sum() == 6  # each episode ends once, at its last valid step
@@ -193,13 +207,23 @@ def test_the_critic_update_is_the_hand_computed_one_on_fresh_episodes_of_the_ado
     cfg, env, init, phase = make_phase(["swarm.iterations=4", "swarm.episodes=2", "max_episode_steps=100",
                                         "swarm.critic_episodes=3", "swarm.critic_adam=reset",
                                         f"swarm.accept={accept}", "swarm.accept_episodes=2"])
-    state = init(jax.random.PRNGKey(0))
-    key = jax.random.PRNGKey(2)
-    result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, key, LR)
+    state = init(jax.random.PRNGKey(1))
+    # logits 30x a fresh actor's: sampled actions then follow the weights, so the adopted actor's
+    # episodes differ from the PPO actor's played with the same noise (checked below)
+    actor_params = state.ppo.params["actor"]
+    out = sorted(actor_params["params"])[-1]
+    actor_params = {"params": {**actor_params["params"], out: jax.tree.map(lambda w: 30.0 * w,
+                                                                         actor_params["params"][out])}}
+    params = {**state.ppo.params, "actor": actor_params}
+    key = jax.random.PRNGKey(0)  # a phase whose gbest beats the PPO actor and (verified) is adopted
+    result = jax.jit(phase)(params, state.critic_opt_state, key, LR)
     _, _, k_critic = phase_keys(key)
     actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
-    ev = make_evaluate(env, actor, deterministic=False, record=True)(result.params["actor"], k_critic, 3)
+    play = make_evaluate(env, actor, deterministic=False, record=True)
+    ev = play(result.params["actor"], k_critic, 3)
     assert (np.asarray(ev.episodes.length) < 100).any()  # some episodes terminate (and any left run to the limit)
+    not_adopted = play(actor_params, k_critic, 3)  # the PPO actor, the same noise: other episodes
+    assert not np.array_equal(ev.episodes.obs, not_adopted.episodes.obs), "the phase must adopt another actor"
     critic = networks.make_critic(cfg.network)
     expected, loss_before = hand_critic_update(critic, state.ppo.params["critic"], ev.episodes, cfg.ppo.gamma,
                                                cfg.ppo.update_epochs, LR, cfg.ppo.max_grad_norm)
