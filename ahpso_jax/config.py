@@ -98,6 +98,12 @@ class SwarmConfig:
     critic_adam: str = "persist"  # the critic's Adam state across phases: persist | reset (each phase)
     accept: str = "always"  # always: theta <- gbest (Algorithm 1) | verified: only if better on fresh episodes
     accept_episodes: int = 10  # verified: episodes for gbest and for the PPO actor, the same start states
+    # spending only what helps (null: Algorithm 1, every phase whole). A phase stops once gbest's fitness
+    # return reaches stop_at_return (e.g. the task's cap) or after `patience` evaluations in a row without
+    # a gbest improvement; no phase runs in a cycle whose mean training return is at or above skip_above.
+    stop_at_return: Optional[float] = None
+    patience: Optional[int] = None
+    skip_above: Optional[float] = None
 
 
 @dataclass
@@ -294,6 +300,8 @@ def validate(cfg) -> None:
     _require(s.accept in ACCEPT_RULES, f"swarm.accept={s.accept!r} is not a rule; valid: {', '.join(ACCEPT_RULES)}")
     _require(s.accept_episodes >= 1, f"swarm.accept_episodes={s.accept_episodes} must be >= 1")
     _require(s.critic_episodes >= 1, f"swarm.critic_episodes={s.critic_episodes} must be >= 1")
+    _require(s.patience is None or s.patience >= 1,
+             f"swarm.patience={s.patience} must be >= 1 (or null: the phase runs all its iterations)")
     _require(s.critic_adam in CRITIC_ADAM,
              f"swarm.critic_adam={s.critic_adam!r} is not a choice; valid: {', '.join(CRITIC_ADAM)}")
     for key in ("stagnation_limit", "elite_streak"):

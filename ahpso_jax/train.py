@@ -268,11 +268,12 @@ def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time
     if config_lib.swept(cfg):
         summary["sweep"] = sweep_lib.summarize(cfg, final_returns)
     if "swarm_gain" in metrics and total_swarm:
-        gains = metrics["swarm_gain"][np.isfinite(metrics["swarm_gain"][:, 0])]
-        summary["swarm_phases"] = int(gains.shape[0])
+        on_phase = np.isfinite(metrics["swarm_gain"])  # [iterations, seeds]: the phases that ran
+        gains = metrics["swarm_gain"][on_phase]
+        summary["swarm_phases"] = int(round(on_phase.sum(axis=0).mean()))  # per seed (swarm.skip_above skips some)
+        summary["swarm_phases_per_seed"] = on_phase.sum(axis=0).tolist()
         summary["swarm_gain_mean"] = float(gains.mean())  # in return units, per phase, across seeds
         summary["swarm_phases_that_improved"] = float((gains > 0).mean())
-        on_phase = np.isfinite(metrics["swarm_gain"])
         summary["swarm_accepted_fraction"] = float(metrics["swarm_accepted"][on_phase].mean())
         verified = metrics["swarm_verified_gain"][on_phase]
         if np.isfinite(verified).all():  # swarm.accept=verified: how much of the phases' gain survived

@@ -39,7 +39,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ahpso_jax import config, training  # noqa: E402
-from ahpso_jax.algos import hybrid
+from ahpso_jax.algos import hybrid  # noqa: E402
 from ahpso_jax.train import compiler_options  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"

@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from jax.flatten_util import ravel_pytree  # noqa: E402
 
 from ahpso_jax import config, training  # noqa: E402
-from ahpso_jax.algos import hybrid, networks
+from ahpso_jax.algos import hybrid, networks  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
 

@@ -120,6 +120,12 @@ def test_bad_input_exits_2_with_one_line(cli, tmp_path, args, message):
     (["swarm.accept=sometimes"], "swarm.accept='sometimes' is not a rule; valid: always, verified"),
     (["swarm.accept_episodes=0"], "swarm.accept_episodes=0 must be >= 1"),
     (["swarm.critic_update=maybe"], "swarm.critic_update: Value 'maybe' is not a valid bool"),
+    (["swarm.critic_episodes=0"], "swarm.critic_episodes=0 must be >= 1"),
+    (["swarm.critic_adam=sometimes"], "swarm.critic_adam='sometimes' is not a choice; valid: persist, reset"),
+    (["swarm.patience=0"], "swarm.patience=0 must be >= 1"),
+    (["swarm.stop_at_return=high"], "swarm.stop_at_return: Value 'high' of type 'str' could not be converted to Float"),
+    (["eval_every=-1"], "eval_every=-1 must be >= 0"),
+    (["algo=ahpso_ppo", "eval_every=7"], "eval_every=7 must be a multiple of swarm.interval=5"),
 ])
 def test_swarm_choices_are_checked(args, message):
     from ahpso_jax import config
@@ -161,7 +167,6 @@ def test_purejaxrl_preset_is_its_network_loss_and_budget():
 def test_parallel_launches_get_their_own_run_dirs(tmp_path):
     """Two runs started together: default names differ; two runs given the same run_dir never share it: the
     second is refused in one line if the first had claimed it by then, or goes to `<run_dir>-2` with a warning."""
-    import os
     import subprocess
     import sys
 

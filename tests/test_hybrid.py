@@ -346,3 +346,55 @@ def test_env_step_accounting(trained, tmp_path):
         assert all(int(r["env_steps"]) == int(r["env_steps_ppo"]) + int(r["env_steps_swarm"]) for r in mine)
         assert mine[4]["swarm_gain"] != "" and mine[3]["swarm_gain"] == ""
     assert summary["env_steps_per_seed"] == [int(r["env_steps"]) for r in rows if r["iteration"] == "9"]
+
+
+@pytest.mark.parametrize("rule", ["stop_at_return", "patience"])
+def test_a_stopped_phase_is_the_full_phase_cut_short(rule):
+    """`swarm.stop_at_return` / `swarm.patience`: once the rule fires the phase's remaining iterations
+    are skipped: the evaluations before are the full phase's, bit for bit, the ones after play no
+    episode and cost no step, and gbest stays what it was when the phase stopped."""
+    base = ["swarm.iterations=6", "swarm.critic_update=false", "max_episode_steps=100"]
+    cfg, env, init, phase = make_phase(base)
+    state = init(jax.random.PRNGKey(1))
+    key = jax.random.PRNGKey(7)
+    full = jax.jit(phase)(state.ppo.params, state.critic_opt_state, key, LR)
+    g = np.asarray(full.history["gbest_fitness"])
+    improved = np.concatenate([[True], g[1:] < g[:-1]])
+    if rule == "stop_at_return":  # the first improvement after the start: stop once gbest reaches it
+        k = int(np.flatnonzero(improved[1:])[0]) + 1
+        extra = [f"swarm.stop_at_return={-g[k]}"]
+    else:  # patience 1: stop after the first evaluation that did not improve gbest
+        k = int(np.flatnonzero(~improved)[0])
+        extra = ["swarm.patience=1"]
+    assert k < cfg.swarm.iterations  # the rule fires inside the phase
+    _, _, _, stopped_phase = make_phase(base + extra)
+    stopped = jax.jit(stopped_phase)(state.ppo.params, state.critic_opt_state, key, LR)
+    for name in ("gbest_fitness", "particle0_fitness", "env_steps", "env_steps_simulated", "mutated"):
+        np.testing.assert_array_equal(stopped.history[name][: k + 1], full.history[name][: k + 1], err_msg=name)
+    assert (np.asarray(stopped.history["env_steps"][k + 1:]) == 0).all()
+    assert (np.asarray(stopped.history["gbest_fitness"][k + 1:]) == g[k]).all()
+    assert int(stopped.metrics["env_steps_swarm_phase"]) == int(np.asarray(full.history["env_steps"][: k + 1]).sum())
+    assert int(stopped.metrics["env_steps_swarm_phase"]) < int(full.metrics["env_steps_swarm_phase"])
+    assert float(stopped.swarm.gbest_fitness) == g[k]
+
+
+def test_skip_above_runs_no_phase_while_ppos_return_is_above_it():
+    """`swarm.skip_above`: a cycle whose mean training return is at or above it runs no phase (the
+    actor, the critic and the steps as with the swarm off, the phase's metrics NaN); below it, the
+    phase runs as without the key."""
+    def cycle_with(*extra):
+        cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", *extra])
+        init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
+        return jax.jit(cycle)(init(jax.random.PRNGKey(4)))
+
+    off, _, _ = cycle_with("swarm.iterations=0")
+    on, _, on_phase = cycle_with()
+    skipped, ppo_metrics, skipped_phase = cycle_with("swarm.skip_above=0.0")  # every return is >= 0: skip
+    ran, _, ran_phase = cycle_with("swarm.skip_above=1000.0")  # above any return here: run
+    assert np.isfinite(np.asarray(ppo_metrics["return_mean"])).any()
+    for a, b in zip(jax.tree.leaves(skipped.ppo.params), jax.tree.leaves(off.ppo.params)):
+        np.testing.assert_array_equal(a, b)
+    assert np.isnan(float(skipped_phase["swarm_gain"])) and int(skipped_phase["env_steps_swarm_phase"]) == 0
+    for a, b in zip(jax.tree.leaves(ran.ppo.params), jax.tree.leaves(on.ppo.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
+    assert int(ran_phase["env_steps_swarm_phase"]) == int(on_phase["env_steps_swarm_phase"]) > 0

@@ -1,6 +1,5 @@
 """The notebooks run top to bottom (small budgets)."""
 
-import os
 from pathlib import Path
 
 import nbformat

@@ -183,24 +183,44 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
 
     def search(x0, unravel, log_std, key):
         """Eq 6-21 from x0 in Algorithm 1's order (as `swarm.state.run`): the start is evaluated,
-        then each of the `swarm.iterations` moves, the last one included. Returns (final state,
+        then each of the `swarm.iterations` moves, the last one included. With `swarm.stop_at_return`
+        or `swarm.patience` the phase stops early: the remaining iterations are skipped (no move, no
+        episode, no step), so a stopped phase is the full phase cut short. Returns (final state,
         history [iterations + 1], row 0 the start)."""
         k_first, k_rest = jax.random.split(key)
 
-        def told(state, k_eval, mutated):
+        def told(carry, k_eval, mutated):
+            state, since = carry  # since: evaluations since gbest last improved
             ev, real, simulated = play(evaluate_fitness, state.positions, unravel, log_std, k_eval, s.episodes)
-            state = swarm.tell(state, -ev.returns.mean(axis=1))
-            return state, {"gbest_fitness": state.gbest_fitness, "particle0_fitness": state.fitness[0],
-                           "mutated": mutated, "env_steps": real, "env_steps_simulated": simulated}
+            new = swarm.tell(state, -ev.returns.mean(axis=1))
+            since = jnp.where(new.gbest_fitness < state.gbest_fitness, 0, since + 1)
+            return (new, since), {"gbest_fitness": new.gbest_fitness, "particle0_fitness": new.fitness[0],
+                                  "mutated": mutated, "env_steps": real, "env_steps_simulated": simulated}
 
-        def body(state, keys):
+        def body(carry, keys):
             k_move, k_eval = keys
-            moved = algo.move(k_move, state, swarm_cfg)
-            return told(moved, k_eval, moved.mutated)
+
+            def step(carry):
+                moved = algo.move(k_move, carry[0], swarm_cfg)
+                return told((moved, carry[1]), k_eval, moved.mutated)
+
+            if s.stop_at_return is None and s.patience is None:
+                return step(carry)
+            state, since = carry
+            stop = jnp.bool_(False)
+            if s.stop_at_return is not None:
+                stop |= -state.gbest_fitness >= s.stop_at_return
+            if s.patience is not None:
+                stop |= since >= s.patience
+            zero = jnp.zeros((), jnp.int32)
+            skipped = {"gbest_fitness": state.gbest_fitness, "particle0_fitness": state.fitness[0],
+                       "mutated": jnp.bool_(False), "env_steps": zero, "env_steps_simulated": zero}
+            return jax.lax.cond(stop, lambda c: (c, skipped), step, carry)
 
         k_init, k_start = jax.random.split(k_first)
-        state, first = told(algo.init(k_init, x0, swarm_cfg), k_start, jnp.zeros((), bool))
-        final, rest = jax.lax.scan(body, state, jax.random.split(k_rest, (s.iterations, 2)))
+        carry, first = told((algo.init(k_init, x0, swarm_cfg), jnp.zeros((), jnp.int32)), k_start,
+                            jnp.zeros((), bool))
+        (final, _), rest = jax.lax.scan(body, carry, jax.random.split(k_rest, (s.iterations, 2)))
         return final, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
 
     def phase(params, critic_opt_state, key, critic_lr) -> Phase:
@@ -252,10 +272,23 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         swarm_key, k_phase = jax.random.split(state.swarm_key)
         critic_opt_state = state.critic_opt_state
         if swarm_on:  # the critic's steps at PPO's learning rate of the moment (annealed as PPO's)
-            result = phase(ppo_state.params, critic_opt_state, k_phase,
-                           learning_rate(ppo.update_count(ppo_state.opt_state)))
-            ppo_state = ppo_state.replace(params=result.params)
-            critic_opt_state, phase_metrics = result.critic_opt_state, result.metrics
+            critic_lr = learning_rate(ppo.update_count(ppo_state.opt_state))
+
+            def run_phase(params, critic_opt_state):
+                result = phase(params, critic_opt_state, k_phase, critic_lr)
+                return result.params, result.critic_opt_state, result.metrics
+
+            params, critic_opt_state = ppo_state.params, state.critic_opt_state
+            if s.skip_above is None:
+                params, critic_opt_state, phase_metrics = run_phase(params, critic_opt_state)
+            else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase)
+                shapes = jax.eval_shape(run_phase, params, critic_opt_state)[2]
+                none = {k: jnp.full((), jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0, v.dtype)
+                        for k, v in shapes.items()}
+                skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
+                params, critic_opt_state, phase_metrics = jax.lax.cond(
+                    skip, lambda p, c: (p, c, none), run_phase, params, critic_opt_state)
+            ppo_state = ppo_state.replace(params=params)
         else:
             phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
             phase_metrics.update({k: jnp.int32(0) for k in STEP_METRICS})

@@ -126,7 +126,7 @@ class Checkpoints:
                     raise ValueError("its arrays do not match its record")
                 found = step, leaves, state["history"]
                 break
-            except Exception as err:  # noqa: BLE001: any failure to read a checkpoint means "not usable"
+            except Exception as err:  # any failure to read a checkpoint means "not usable"
                 reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                 aside = self._reject(path)
                 print(f"warning: checkpoint {path} is not usable ({reason[:200]}); moved to {aside}",

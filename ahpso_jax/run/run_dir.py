@@ -121,7 +121,7 @@ def reclaim(run_dir: Path):
         raise config_lib.ConfigError(f"resume={str(run_dir)!r} is still running (pid {words[2]}); stop it first")
     try:
         cfg = load_config(run_dir)
-    except Exception as err:  # noqa: BLE001: any unreadable config is bad input here
+    except Exception as err:  # any unreadable config is bad input here
         raise config_lib.ConfigError(f"resume={str(run_dir)!r}: {CONFIG_FILE} is unreadable: "
                                      f"{str(err).splitlines()[0]}") from None
     marker.write_text(_running_text())
