@@ -2,7 +2,8 @@
 
     cd experiments && python stability.py                       # inverted pendulum, 8 seeds, ~15 min on 2 cores
     python stability.py --env cartpole --seeds 8
-    python stability.py --quick --out DIR                       # tiny budgets: what the tests run
+    python stability.py --runs ppo,ahpso_ppo,ahpso_ppo:unbounded_mutation   # the cause only, ~10 min
+    python stability.py --quick --out DIR                       # tiny budgets, 2 seeds
 
 Trains, on the same seeds (0..N-1, shipped defaults, `deterministic_batching=true`
 for the hybrids so a seed reruns alone to the same run):
@@ -89,15 +90,21 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="inverted_pendulum", choices=["inverted_pendulum", "cartpole"])
     ap.add_argument("--seeds", type=int, default=8)
-    ap.add_argument("--quick", action="store_true", help="tiny budgets and 2 seeds (the tests)")
+    ap.add_argument("--runs", default=",".join(RUNS), help=f"comma-separated, of: {', '.join(RUNS)} (default all)")
+    ap.add_argument("--quick", action="store_true", help="tiny budgets and 2 seeds")
     ap.add_argument("--out", type=Path, help="output folder (default experiments/results)")
     args = ap.parse_args(argv)
+    runs = [r for r in args.runs.split(",") if r]
+    unknown = [r for r in runs if r not in RUNS]
+    if unknown or "ppo" not in runs:
+        ap.error(f"--runs: {', '.join(unknown) or 'ppo is needed (the paired anchor)'}; valid: {', '.join(RUNS)}")
     seeds = 2 if args.quick else args.seeds
     extra = QUICK if args.quick else []
     out = args.out or RESULTS
     out.mkdir(parents=True, exist_ok=True)
     curves, numbers = {}, {}
-    for name, overrides in RUNS.items():
+    for name in runs:
+        overrides = RUNS[name]
         returns, actor, cfg = train(args.env, overrides, seeds, extra, out / "runs" / name.replace(":", "-"))
         below = 0.9 * make_env(cfg).max_episode_steps  # the cap of these tasks: one reward a step
         curves[name], numbers[name] = returns, per_seed(returns, actor, below)
