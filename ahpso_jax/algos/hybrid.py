@@ -26,7 +26,10 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   counted as swarm steps) and adopts gbest only if its mean return there is
   strictly higher.
 - the phase evaluates the start and every one of its `swarm.iterations` moves,
-  the last included (Algorithm 1's order; `swarm.state.run`).
+  the last included (Algorithm 1's order; `swarm.state.run`). Budgets, all off
+  by default (not the paper): `swarm.stop_at_return` and `swarm.patience` cut
+  a phase short, `swarm.skip_above` skips the phase of a cycle whose mean
+  training return is at or above it.
 - the critic learns from the phase (`swarm.critic_update`, section 4: the
   population "update[s] the evaluation network based on empirical data"):
   from `swarm.critic_episodes` fresh episodes of the actor the phase adopts,
