@@ -312,3 +312,30 @@ def test_pso_refines_the_10d_sphere_and_ahpso_as_written_stalls_where_stated():
     finals = [float(minimize(sphere, jnp.full((10,), 2.0), jax.random.PRNGKey(k),
                              ahpso.AHPSOConfig(iterations=300, **BOUNDED))[1]) for k in range(5)]
     assert 1e-3 < np.median(finals) < 0.5, finals
+
+
+def test_pso_move_is_eq_6_with_clercs_constants_and_the_confinement_by_hand():
+    """Plain PSO's move written out in numpy: eq 6 with Clerc-Kennedy's w = 0.7298, c1 = c2 = 1.49618,
+    r1 and r2 per particle and dimension (the move's own Philox draws), the velocity clamp of eq 7,
+    and SPSO 2011's confinement (a coordinate past a wall is put on it, its velocity -0.5 v)."""
+    from ahpso_jax.swarm import philox
+
+    cfg = pso.PSOConfig(num_particles=6, v_max=0.3, x_min=-1.0, x_max=1.0)
+    assert (cfg.w, cfg.c1, cfg.c2) == (0.7298, 1.49618, 1.49618)
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-1, 1, (6, 3)).astype(np.float32)
+    v = rng.normal(0, 1.0, (6, 3)).astype(np.float32)
+    p = np.clip(x + rng.normal(0, 0.5, (6, 3)), -1, 1).astype(np.float32)
+    x[0, 0], v[0, 0], p[0, 0], p[2, 0] = 0.95, 2.0, 1.0, 1.0  # particle 0 flies at the upper wall
+    g = p[2]
+    state = pso.init(jax.random.PRNGKey(0), jnp.zeros(3), cfg).replace(
+        positions=jnp.asarray(x), velocities=jnp.asarray(v), pbest=jnp.asarray(p), gbest=jnp.asarray(g))
+    key = jax.random.PRNGKey(9)
+    r1, r2 = (np.asarray(philox.to_unit(w)) for w in philox.bits(key, x.shape, stream=0))
+    v_new = np.clip(0.7298 * v + 1.49618 * r1 * (p - x) + 1.49618 * r2 * (g[None] - x), -0.3, 0.3)
+    x_new = x + v_new
+    outside = (x_new < -1) | (x_new > 1)
+    assert outside.any() and (np.abs(v_new) == np.float32(0.3)).any()  # both the clamp and the walls are exercised
+    moved = pso.move(key, state, cfg)
+    np.testing.assert_allclose(moved.positions, np.clip(x_new, -1, 1), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(moved.velocities, np.where(outside, -0.5 * v_new, v_new), rtol=1e-5, atol=1e-6)
