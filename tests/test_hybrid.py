@@ -398,3 +398,18 @@ def test_skip_above_runs_no_phase_while_ppos_return_is_above_it():
     for a, b in zip(jax.tree.leaves(ran.ppo.params), jax.tree.leaves(on.ppo.params)):
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
     assert int(ran_phase["env_steps_swarm_phase"]) == int(on_phase["env_steps_swarm_phase"]) > 0
+
+
+def test_the_swarms_random_streams_differ_between_seeds_and_from_ppos():
+    """Each seed's swarm draws from its own stream: two seeds' swarm keys differ, and neither is
+    PPO's key; so do the first swarm perturbations drawn from them for the same actor."""
+    cfg, env, init, _ = make_phase([])
+    states = [init(jax.random.PRNGKey(s)) for s in (0, 1)]
+    keys = [np.asarray(s.swarm_key) for s in states]  # raw uint32 keys (jax.random.PRNGKey)
+    assert not np.array_equal(keys[0], keys[1])
+    assert all(not np.array_equal(k, np.asarray(s.ppo.key)) for k, s in zip(keys, states))
+    x0 = ravel_pytree(states[0].ppo.params["actor"])[0]
+    swarm_cfg = hybrid.swarm_config(cfg.swarm)
+    first = [hybrid.swarm.algorithm(swarm_cfg).init(jax.random.split(s.swarm_key)[1], x0, swarm_cfg).positions
+             for s in states]
+    assert not np.allclose(first[0][1:], first[1][1:])
