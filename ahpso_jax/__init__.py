@@ -1,6 +1,6 @@
 """ahpso_jax: PPO refined by an adaptive hierarchical particle swarm, in JAX.
 
-Entry points: `python -m ahpso_jax.train key=value ...` (see README), and
+Entry points: `python -m ahpso_jax.train key=value ...` (see README and docs/cli.md), and
 `ahpso_jax.load_policy(run_dir)` for a trained policy as a numpy callable,
 `ahpso_jax.evaluate_run(run_dir, **env_options)` for every seed's returns on the
 task or a perturbed one (`ahpso_jax.envs.make`'s options).

@@ -146,7 +146,7 @@ class Config:
     seed: int = 0
     num_seeds: int = 1
     # each seed's numbers independent of the seeds beside it and the device count (seeds run one
-    # after another on a device); off: seeds vmapped; on cost 19-38% at 8 seeds (README, "A seed is a seed")
+    # after another on a device); off: seeds vmapped; on cost 19-38% at 8 seeds (docs/architecture.md, "A seed is a seed")
     deterministic_batching: bool = False
     total_timesteps: int = 500_000  # env steps of the learner's own rollouts, per seed
     max_episode_steps: Optional[int] = None  # None: the env's default (500)
