@@ -281,7 +281,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                 result = phase(params, critic_opt_state, k_phase, critic_lr)
                 return result.params, result.critic_opt_state, result.metrics
 
-            params, critic_opt_state = ppo_state.params, state.critic_opt_state
+            params = ppo_state.params
             if s.skip_above is None:
                 params, critic_opt_state, phase_metrics = run_phase(params, critic_opt_state)
             else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase)
