@@ -11,38 +11,36 @@ is valid, which the CLI prints before exiting with status 2.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Any, Dict, List, Optional
+from typing import Any, ClassVar, Dict, List, Optional
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from ahpso_jax import sweep as sweep_lib
+from ahpso_jax.algos import registry
 from ahpso_jax.envs import ENV_NAMES
+from ahpso_jax.errors import ConfigError
 from ahpso_jax.swarm.ahpso import AHPSOConfig
 from ahpso_jax.swarm.pso import PSOConfig
 
-ALGOS = ("ahpso_ppo", "ppo", "ddpg")
 METHODS = ("ahpso", "pso")  # swarm.method
 ACCEPT_RULES = ("always", "verified")  # swarm.accept
 CRITIC_ADAM = ("persist", "reset")  # swarm.critic_adam
 LOGGERS = ("none", "tensorboard")
 
-# `sweep.<key>=[a, b, ...]` may name these: numeric keys that change no array shape and no loop
-# length, so their values can be a leading (vmapped) axis of one program. By group, with the
-# algorithms that read them (a swept key the run never reads is refused, not ignored).
-SWEEPABLE = {
-    "ppo": ("lr", "gamma", "gae_lambda", "clip_eps", "ent_coef", "vf_coef", "max_grad_norm"),
-    "swarm": ("w_max", "w_min", "c1_max", "c1_min", "c2_min", "c2_max", "sigma", "init_scale", "v_max",
-              "stagnation_limit", "elite_streak"),
-    "ddpg": ("noise", "random_action_prob", "gamma", "tau", "actor_lr", "critic_lr", "warmup_steps"),
-}
-SWEEP_READERS = {"ppo": ("ppo", "ahpso_ppo"), "swarm": ("ahpso_ppo",), "ddpg": ("ddpg",)}
 
 
-class ConfigError(ValueError):
-    """A bad configuration key or value; the message is one line for the user."""
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ConfigError(message)
+
+
+# Each group below names its SWEEPABLE keys (`sweep.<group>.<key>=[a, b, ...]`): numeric keys
+# that change no array shape and no loop length, so their values can be a leading (vmapped)
+# axis of one program; a run may sweep those of the groups its algorithm reads
+# (`registry.Algorithm.groups`). Each group's `check` is its value checks.
 
 
 @dataclass
@@ -61,12 +59,36 @@ class PPOConfig:
     anneal_lr: bool = True
     clip_value: bool = False  # true: PureJaxRL's clipped value loss, with its 1/2 (ppo.value_loss)
 
+    SWEEPABLE: ClassVar[tuple] = ("lr", "gamma", "gae_lambda", "clip_eps", "ent_coef", "vf_coef", "max_grad_norm")
+
+    @staticmethod
+    def check(p) -> None:
+        for key in ("num_envs", "num_steps", "update_epochs", "num_minibatches"):
+            _require(p[key] >= 1, f"ppo.{key}={p[key]} must be >= 1")
+        batch = p.num_envs * p.num_steps
+        _require(batch % p.num_minibatches == 0,
+                 f"ppo.num_minibatches={p.num_minibatches} must divide ppo.num_envs * ppo.num_steps = {batch}")
+        _require(p.lr > 0, f"ppo.lr={p.lr} must be > 0")
+        _require(0 < p.gamma <= 1, f"ppo.gamma={p.gamma} must be in (0, 1]")
+        _require(0 <= p.gae_lambda <= 1, f"ppo.gae_lambda={p.gae_lambda} must be in [0, 1]")
+        _require(p.clip_eps > 0, f"ppo.clip_eps={p.clip_eps} must be > 0")
+        _require(p.max_grad_norm > 0, f"ppo.max_grad_norm={p.max_grad_norm} must be > 0")
+        for key in ("ent_coef", "vf_coef"):
+            _require(p[key] >= 0, f"ppo.{key}={p[key]} must be >= 0")
+
 
 @dataclass
 class NetworkConfig:
     actor_hidden: List[int] = field(default_factory=lambda: [64])  # the paper: one hidden layer
     critic_hidden: List[int] = field(default_factory=lambda: [64])
     init_log_std: float = 0.0  # continuous actions only, in log env units
+
+    SWEEPABLE: ClassVar[tuple] = ()
+
+    @staticmethod
+    def check(n) -> None:
+        for key in ("actor_hidden", "critic_hidden"):
+            _require(all(w >= 1 for w in n[key]), f"network.{key}={list(n[key])} must be positive widths")
 
 
 @dataclass
@@ -105,6 +127,39 @@ class SwarmConfig:
     patience: Optional[int] = None
     skip_above: Optional[float] = None
 
+    SWEEPABLE: ClassVar[tuple] = ("w_max", "w_min", "c1_max", "c1_min", "c2_min", "c2_max", "sigma", "init_scale",
+                                  "v_max", "stagnation_limit", "elite_streak")
+
+    @staticmethod
+    def check(s) -> None:
+        _require(s.num_particles >= 3, f"swarm.num_particles={s.num_particles} must be >= 3 (AHPSO has three groups)")
+        _require(s.interval >= 1, f"swarm.interval={s.interval} must be >= 1")
+        _require(s.iterations >= 0, f"swarm.iterations={s.iterations} must be >= 0 (0 switches the swarm off)")
+        _require(s.episodes >= 1, f"swarm.episodes={s.episodes} must be >= 1")
+        _require(s.method in METHODS, f"swarm.method={s.method!r} is not a swarm; valid: {', '.join(METHODS)}")
+        _require(s.accept in ACCEPT_RULES,
+                 f"swarm.accept={s.accept!r} is not a rule; valid: {', '.join(ACCEPT_RULES)}")
+        _require(s.accept_episodes >= 1, f"swarm.accept_episodes={s.accept_episodes} must be >= 1")
+        _require(s.critic_episodes >= 1, f"swarm.critic_episodes={s.critic_episodes} must be >= 1")
+        _require(s.patience is None or s.patience >= 1,
+                 f"swarm.patience={s.patience} must be >= 1 (or null: the phase runs all its iterations)")
+        _require(s.critic_adam in CRITIC_ADAM,
+                 f"swarm.critic_adam={s.critic_adam!r} is not a choice; valid: {', '.join(CRITIC_ADAM)}")
+        for key in ("stagnation_limit", "elite_streak"):
+            _require(s[key] >= 1, f"swarm.{key}={s[key]} must be >= 1")
+        for key in ("init_scale", "v_max", "sigma"):
+            _require(s[key] >= 0, f"swarm.{key}={s[key]} must be >= 0")
+        # Table 1's schedules run from the first value to the second (eq 8-10)
+        for low, high in (("w_min", "w_max"), ("c1_min", "c1_max"), ("c2_min", "c2_max")):
+            _require(s[low] <= s[high], f"swarm.{low}={s[low]} must be <= swarm.{high}={s[high]}")
+
+    @staticmethod
+    def sweepable(s) -> tuple:
+        """Plain PSO has fixed constants (Clerc-Kennedy): only the keys it reads."""
+        if s.method == "pso":
+            return tuple(k for k in SwarmConfig.SWEEPABLE if k in {f.name for f in dataclasses.fields(PSOConfig)})
+        return SwarmConfig.SWEEPABLE
+
 
 @dataclass
 class DDPGConfig:
@@ -128,6 +183,29 @@ class DDPGConfig:
     actor_hidden: List[int] = field(default_factory=lambda: [64, 64])  # tanh (paper, section 5.2)
     critic_hidden: List[int] = field(default_factory=lambda: [64, 64])  # relu; [256, 256] learns no faster here at 4x the cost
 
+    SWEEPABLE: ClassVar[tuple] = ("noise", "random_action_prob", "gamma", "tau", "actor_lr", "critic_lr",
+                                  "warmup_steps")
+
+    @staticmethod
+    def check(d) -> None:
+        for key in ("num_envs", "updates_per_step", "batch_size", "buffer_size"):
+            _require(d[key] >= 1, f"ddpg.{key}={d[key]} must be >= 1")
+        _require(0 < d.tau <= 1, f"ddpg.tau={d.tau} must be in (0, 1]")
+        _require(0 < d.gamma <= 1, f"ddpg.gamma={d.gamma} must be in (0, 1]")
+        _require(d.noise >= 0, f"ddpg.noise={d.noise} must be >= 0")
+        _require(0 <= d.random_action_prob <= 1, f"ddpg.random_action_prob={d.random_action_prob} must be in [0, 1]")
+        for key in ("actor_lr", "critic_lr"):
+            _require(d[key] > 0, f"ddpg.{key}={d[key]} must be > 0")
+        _require(d.warmup_steps >= 0, f"ddpg.warmup_steps={d.warmup_steps} must be >= 0")
+        for key in ("actor_hidden", "critic_hidden"):
+            _require(all(w >= 1 for w in d[key]), f"ddpg.{key}={list(d[key])} must be positive widths")
+            _require(len(d[key]) >= 1, f"ddpg.{key}=[] must have at least one hidden layer")
+        # relations between keys: values that are fine alone but not together
+        _require(d.batch_size <= d.buffer_size, f"ddpg.batch_size={d.batch_size} must be <= ddpg.buffer_size="
+                 f"{d.buffer_size} (a batch is drawn from the buffer)")
+        _require(d.buffer_size >= d.num_envs,
+                 f"ddpg.buffer_size={d.buffer_size} must be >= ddpg.num_envs={d.num_envs} (one vector step's writes)")
+
 
 @dataclass
 class DistributedConfig:
@@ -136,6 +214,20 @@ class DistributedConfig:
     coordinator: Optional[str] = None  # host:port of process 0, the same for all; auto: Slurm / Open MPI
     num_processes: int = 1
     process_id: int = 0
+
+    SWEEPABLE: ClassVar[tuple] = ()
+
+    @staticmethod
+    def check(dist) -> None:
+        if dist.coordinator == "auto":
+            return
+        _require(dist.num_processes >= 1, f"distributed.num_processes={dist.num_processes} must be >= 1")
+        _require(0 <= dist.process_id < dist.num_processes,
+                 f"distributed.process_id={dist.process_id} must be in [0, distributed.num_processes="
+                 f"{dist.num_processes})")
+        _require(dist.num_processes == 1 or (dist.coordinator is not None and ":" in dist.coordinator),
+                 f"distributed.num_processes={dist.num_processes} needs distributed.coordinator=HOST:PORT "
+                 f"(process 0's address, the same for every process; or auto under Slurm / Open MPI)")
 
 
 @dataclass
@@ -256,172 +348,62 @@ def load(overrides: list[str] | None = None) -> DictConfig:
     return cfg
 
 
-def _require(ok: bool, message: str) -> None:
-    if not ok:
-        raise ConfigError(message)
+GROUPS = ("ppo", "network", "swarm", "ddpg", "distributed")  # Config's fields that are groups
 
 
-def validate(cfg) -> None:
-    """Value checks that types alone cannot express."""
+def _group_class(name: str):
+    return {f.name: f.default_factory for f in dataclasses.fields(Config) if f.name in GROUPS}[name]
+
+
+def _check_run(cfg) -> None:
+    """The top-level keys."""
     _require(cfg.env in ENV_NAMES, f"env={cfg.env!r} is not an environment; valid: {', '.join(ENV_NAMES)}")
-    _require(cfg.algo in ALGOS, f"algo={cfg.algo!r} is not an algorithm; valid: {', '.join(ALGOS)}")
+    registry.get(cfg.algo)
     _require(cfg.num_seeds >= 1, f"num_seeds={cfg.num_seeds} must be >= 1")
     _require(cfg.seed >= 0, f"seed={cfg.seed} must be >= 0")
     _require(cfg.eval_episodes >= 1, f"eval_episodes={cfg.eval_episodes} must be >= 1")
     _require(cfg.eval_every >= 0, f"eval_every={cfg.eval_every} must be >= 0 (0: no evaluations during training)")
-    _require(cfg.algo != "ahpso_ppo" or cfg.eval_every % cfg.swarm.interval == 0,
-             f"eval_every={cfg.eval_every} must be a multiple of swarm.interval={cfg.swarm.interval} "
-             "(AHPSO-PPO's evaluations fall between cycles)")
     _require(cfg.checkpoint_every is None or cfg.checkpoint_every >= 0,
              f"checkpoint_every={cfg.checkpoint_every} must be >= 0 (0: no checkpoints; null: a tenth of the run)")
     _require(cfg.keep_checkpoints >= 1, f"keep_checkpoints={cfg.keep_checkpoints} must be >= 1")
     _require(cfg.logger in LOGGERS, f"logger={cfg.logger!r} is not a logger; valid: {', '.join(LOGGERS)}")
     _require(cfg.max_episode_steps is None or cfg.max_episode_steps >= 1,
              f"max_episode_steps={cfg.max_episode_steps} must be >= 1 (or null for the env's default)")
-    p = cfg.ppo
-    for key in ("num_envs", "num_steps", "update_epochs", "num_minibatches"):
-        _require(p[key] >= 1, f"ppo.{key}={p[key]} must be >= 1")
-    batch = p.num_envs * p.num_steps
-    _require(cfg.total_timesteps >= batch,
-             f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * ppo.num_steps = {batch} (one PPO iteration)")
-    _require(batch % p.num_minibatches == 0,
-             f"ppo.num_minibatches={p.num_minibatches} must divide ppo.num_envs * ppo.num_steps = {batch}")
-    _require(p.lr > 0, f"ppo.lr={p.lr} must be > 0")
-    _require(0 < p.gamma <= 1, f"ppo.gamma={p.gamma} must be in (0, 1]")
-    _require(0 <= p.gae_lambda <= 1, f"ppo.gae_lambda={p.gae_lambda} must be in [0, 1]")
-    _require(p.clip_eps > 0, f"ppo.clip_eps={p.clip_eps} must be > 0")
-    _require(p.max_grad_norm > 0, f"ppo.max_grad_norm={p.max_grad_norm} must be > 0")
-    s = cfg.swarm
-    _require(s.num_particles >= 3, f"swarm.num_particles={s.num_particles} must be >= 3 (AHPSO has three groups)")
-    _require(s.interval >= 1, f"swarm.interval={s.interval} must be >= 1")
-    _require(s.iterations >= 0, f"swarm.iterations={s.iterations} must be >= 0 (0 switches the swarm off)")
-    _require(s.episodes >= 1, f"swarm.episodes={s.episodes} must be >= 1")
-    _require(s.method in METHODS, f"swarm.method={s.method!r} is not a swarm; valid: {', '.join(METHODS)}")
-    _require(s.accept in ACCEPT_RULES, f"swarm.accept={s.accept!r} is not a rule; valid: {', '.join(ACCEPT_RULES)}")
-    _require(s.accept_episodes >= 1, f"swarm.accept_episodes={s.accept_episodes} must be >= 1")
-    _require(s.critic_episodes >= 1, f"swarm.critic_episodes={s.critic_episodes} must be >= 1")
-    _require(s.patience is None or s.patience >= 1,
-             f"swarm.patience={s.patience} must be >= 1 (or null: the phase runs all its iterations)")
-    _require(s.critic_adam in CRITIC_ADAM,
-             f"swarm.critic_adam={s.critic_adam!r} is not a choice; valid: {', '.join(CRITIC_ADAM)}")
-    for key in ("stagnation_limit", "elite_streak"):
-        _require(s[key] >= 1, f"swarm.{key}={s[key]} must be >= 1")
-    for key in ("init_scale", "v_max", "sigma"):
-        _require(s[key] >= 0, f"swarm.{key}={s[key]} must be >= 0")
-    if cfg.algo == "ahpso_ppo":
-        _require(cfg.total_timesteps >= batch * s.interval,
-                 f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * ppo.num_steps * swarm.interval"
-                 f" = {batch * s.interval} (one AHPSO-PPO cycle)")
-    for key in ("ent_coef", "vf_coef"):
-        _require(p[key] >= 0, f"ppo.{key}={p[key]} must be >= 0")
-    # Table 1's schedules run from the first value to the second (eq 8-10)
-    for low, high in (("w_min", "w_max"), ("c1_min", "c1_max"), ("c2_min", "c2_max")):
-        _require(s[low] <= s[high], f"swarm.{low}={s[low]} must be <= swarm.{high}={s[high]}")
-    d = cfg.ddpg
-    for key in ("num_envs", "updates_per_step", "batch_size", "buffer_size"):
-        _require(d[key] >= 1, f"ddpg.{key}={d[key]} must be >= 1")
-    _require(0 < d.tau <= 1, f"ddpg.tau={d.tau} must be in (0, 1]")
-    _require(0 < d.gamma <= 1, f"ddpg.gamma={d.gamma} must be in (0, 1]")
-    _require(d.noise >= 0, f"ddpg.noise={d.noise} must be >= 0")
-    _require(0 <= d.random_action_prob <= 1, f"ddpg.random_action_prob={d.random_action_prob} must be in [0, 1]")
-    for key in ("actor_lr", "critic_lr"):
-        _require(d[key] > 0, f"ddpg.{key}={d[key]} must be > 0")
-    _require(d.warmup_steps >= 0, f"ddpg.warmup_steps={d.warmup_steps} must be >= 0")
-    # relations between keys: values that are fine alone but not together
-    _require(d.batch_size <= d.buffer_size,
-             f"ddpg.batch_size={d.batch_size} must be <= ddpg.buffer_size={d.buffer_size} (a batch is drawn from the buffer)")
-    _require(d.buffer_size >= d.num_envs,
-             f"ddpg.buffer_size={d.buffer_size} must be >= ddpg.num_envs={d.num_envs} (one vector step's writes)")
-    if cfg.algo == "ddpg":
-        _require(batch % d.num_envs == 0,
-                 f"ddpg.num_envs={d.num_envs} must divide ppo.num_envs * ppo.num_steps = {batch} (one iteration)")
-        _require(d.warmup_steps < cfg.total_timesteps,
-                 f"ddpg.warmup_steps={d.warmup_steps} must be < total_timesteps={cfg.total_timesteps} "
-                 f"(no update would ever run)")
-    for group, keys in (("network", ("actor_hidden", "critic_hidden")), ("ddpg", ("actor_hidden", "critic_hidden"))):
-        for key in keys:
-            widths = list(cfg[group][key])
-            _require(all(w >= 1 for w in widths), f"{group}.{key}={widths} must be positive widths")
-    for key in ("actor_hidden", "critic_hidden"):
-        _require(len(cfg.ddpg[key]) >= 1, f"ddpg.{key}=[] must have at least one hidden layer")
-    dist = cfg.distributed
-    if dist.coordinator != "auto":
-        _require(dist.num_processes >= 1, f"distributed.num_processes={dist.num_processes} must be >= 1")
-        _require(0 <= dist.process_id < dist.num_processes,
-                 f"distributed.process_id={dist.process_id} must be in [0, distributed.num_processes="
-                 f"{dist.num_processes})")
-        _require(dist.num_processes == 1 or (dist.coordinator is not None and ":" in dist.coordinator),
-                 f"distributed.num_processes={dist.num_processes} needs distributed.coordinator=HOST:PORT "
-                 f"(process 0's address, the same for every process; or auto under Slurm / Open MPI)")
-    _validate_sweep(cfg)
+    batch = cfg.ppo.num_envs * cfg.ppo.num_steps
+    _require(cfg.total_timesteps >= batch, f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * "
+             f"ppo.num_steps = {batch} (one PPO iteration)")
 
 
-def swept(cfg) -> dict[str, list]:
-    """The swept keys and their values, `{"ppo.lr": [1e-4, 3e-4], ...}`, in the order given."""
-    out = {}
-
-    def walk(node, prefix):
-        for k, v in node.items():
-            if isinstance(v, dict):
-                walk(v, f"{prefix}{k}.")
-            else:
-                out[prefix + k] = v
-
-    walk(OmegaConf.to_container(cfg.sweep) if "sweep" in cfg else {}, "")
-    return out
-
-
-def _sweepable_keys(cfg) -> list[str]:
-    keys = [f"{group}.{k}" for group, names in SWEEPABLE.items() if cfg.algo in SWEEP_READERS[group] for k in names]
-    if cfg.algo == "ahpso_ppo" and cfg.swarm.method == "pso":  # plain PSO has fixed constants (Clerc-Kennedy)
-        pso = {f.name for f in dataclasses.fields(PSOConfig)}
-        keys = [k for k in keys if not k.startswith("swarm.") or k.split(".", 1)[1] in pso]
+def sweepable_keys(cfg) -> list[str]:
+    """The keys this run may sweep: the SWEEPABLE keys of the groups its algorithm reads."""
+    keys = []
+    for group in registry.get(cfg.algo).groups:
+        cls = _group_class(group)
+        names = cls.sweepable(cfg[group]) if hasattr(cls, "sweepable") else cls.SWEEPABLE
+        keys += [f"{group}.{name}" for name in names]
     return keys
 
 
-def _validate_sweep(cfg) -> None:
-    """Each swept key is sweepable for this run; each value is a number the key accepts, and every
-    point of the grid is a valid config (relations between keys included)."""
-    sweep = swept(cfg)
-    if not sweep:
-        return
-    valid = _sweepable_keys(cfg)
-    schema = OmegaConf.structured(Config)
-    for key, values in sweep.items():
-        group, name = key.split(".", 1) if "." in key else ("", key)
-        if key not in valid:
-            kind = type(OmegaConf.select(schema, key)).__name__ if OmegaConf.select(schema, key) is not None else "?"
-            if group in SWEEPABLE and name in SWEEPABLE[group]:
-                why = (f"{key} is not read by algo={cfg.algo}" +
-                       (f" with swarm.method={cfg.swarm.method}" if group == "swarm" and cfg.algo == "ahpso_ppo" else ""))
-            elif kind in ("int", "list", "ListConfig"):
-                why = f"{key} changes array shapes or loop lengths, so it cannot be a vmapped axis of one program"
-            else:
-                why = f"{key} is not a numeric hyperparameter"
-            raise ConfigError(f"sweep.{key}: {why}; sweepable here: {', '.join(valid)}")
-        integer = isinstance(OmegaConf.select(schema, key), int)
-        ok = isinstance(values, list) and len(values) >= 1 and all(
-            isinstance(v, int) if integer else isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-        if not ok:
-            raise ConfigError(f"sweep.{key}={values!r} must be a non-empty list of {'integers' if integer else 'numbers'},"
-                              f" e.g. sweep.{key}=[{'1,2,3' if integer else '0.1,0.2'}]")
-        if len(set(values)) != len(values):
-            raise ConfigError(f"sweep.{key}={values!r} repeats a value")
-    for point in sweep_grid(cfg):
-        single = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{k}={v}" for k, v in point.items()]))
-        single.sweep = {}
-        try:
-            validate(single)
-        except ConfigError as err:
-            raise ConfigError(f"sweep: the grid point {', '.join(f'{k}={v}' for k, v in point.items())} "
-                              f"is not valid: {err}") from None
+def _why_not_sweepable(cfg, key: str) -> str:
+    group, name = key.split(".", 1) if "." in key else ("", key)
+    if group in GROUPS and name in _group_class(group).SWEEPABLE:
+        return (f"{key} is not read by algo={cfg.algo}"
+                + (f" with swarm.method={cfg.swarm.method}" if group == "swarm" and group in
+                   registry.get(cfg.algo).groups else ""))
+    value = OmegaConf.select(cfg, key)
+    if type(value) is int or OmegaConf.is_list(value):
+        return f"{key} changes array shapes or loop lengths, so it cannot be a vmapped axis of one program"
+    return f"{key} is not a numeric hyperparameter"
 
 
-def sweep_grid(cfg) -> list[dict]:
-    """Every combination of the swept values, the first key varying slowest: `[{"ppo.lr": 1e-4,
-    "swarm.sigma": 0.1}, ...]`; `[{}]` (one setting: the config itself) without a sweep."""
-    sweep = swept(cfg)
-    return [dict(zip(sweep, combo)) for combo in itertools.product(*sweep.values())]
+def validate(cfg) -> None:
+    """Value checks that types alone cannot express: the run's keys, each group's (its `check`),
+    the algorithm's relations between groups, and the sweep (every grid point valid)."""
+    _check_run(cfg)
+    for group in GROUPS:
+        _group_class(group).check(cfg[group])
+    registry.get(cfg.algo).check(cfg)
+    sweep_lib.check(cfg, sweepable_keys(cfg), lambda key: _why_not_sweepable(cfg, key), validate)
 
 
 def from_container(data: dict) -> DictConfig:
@@ -431,5 +413,5 @@ def from_container(data: dict) -> DictConfig:
     return cfg
 
 
-__all__ = ["ALGOS", "SWEEPABLE", "swept", "sweep_grid", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "DDPGConfig", "load", "validate",
+__all__ = ["sweepable_keys", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "DDPGConfig", "load", "validate",
            "from_container"]

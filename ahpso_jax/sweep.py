@@ -1,13 +1,13 @@
 """Hyperparameter sweeps in one program: `sweep.<key>=[a, b, ...]`.
 
-The grid of swept values (`config.sweep_grid`: every combination, the first key
+The grid of swept values (`sweep_grid`: every combination, the first key
 varying slowest) is crossed with the seeds into one leading axis of *rows*,
 setting-major: row `r` is setting `r // num_seeds` with seed `seed + r %
 num_seeds`, and its PRNG key is that seed's, so a row is the run that seed would
 make with that setting alone. The rows are what `training.py` vmaps and shards
 like seeds; each row's swept values travel with it as arrays, and the algorithms
 read them through `view(cfg, values)`, a config whose swept leaves are those
-(traced) values. Only keys that change no shape can be swept (`config.SWEEPABLE`).
+(traced) values. Only keys that change no shape can be swept (each config group's `SWEEPABLE`).
 
 Here also: what a swept run reports per setting (IQM and a 95% bootstrap CI of
 the final return across its seeds) and its plot of final return against each
@@ -16,14 +16,63 @@ swept value.
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from ahpso_jax.config import sweep_grid
+from ahpso_jax.errors import ConfigError
 
 PLOT_FILE = "sweep.png"
+
+
+def swept(cfg) -> dict[str, list]:
+    """The swept keys and their values, `{"ppo.lr": [1e-4, 3e-4], ...}`, in the order given."""
+    out = {}
+
+    def walk(node, prefix):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+            else:
+                out[prefix + k] = v
+
+    walk(OmegaConf.to_container(cfg.sweep) if "sweep" in cfg else {}, "")
+    return out
+
+
+def sweep_grid(cfg) -> list[dict]:
+    """Every combination of the swept values, the first key varying slowest: `[{"ppo.lr": 1e-4,
+    "swarm.sigma": 0.1}, ...]`; `[{}]` (one setting: the config itself) without a sweep."""
+    sweep = swept(cfg)
+    return [dict(zip(sweep, combo)) for combo in itertools.product(*sweep.values())]
+
+
+def check(cfg, sweepable: list[str], why_not: Callable[[str], str], validate: Callable) -> None:
+    """Each swept key is in `sweepable` (else `why_not(key)` says why); each value is a number
+    the key accepts; every point of the grid passes `validate` (relations between keys included)."""
+    sweep = swept(cfg)
+    for key, values in sweep.items():
+        if key not in sweepable:
+            raise ConfigError(f"sweep.{key}: {why_not(key)}; sweepable here: {', '.join(sweepable)}")
+        integer = type(OmegaConf.select(cfg, key)) is int
+        ok = isinstance(values, list) and len(values) >= 1 and all(
+            isinstance(v, int) if integer else isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+        if not ok:
+            raise ConfigError(f"sweep.{key}={values!r} must be a non-empty list of {'integers' if integer else 'numbers'},"
+                              f" e.g. sweep.{key}=[{'1,2,3' if integer else '0.1,0.2'}]")
+        if len(set(values)) != len(values):
+            raise ConfigError(f"sweep.{key}={values!r} repeats a value")
+    for point in sweep_grid(cfg) if sweep else []:
+        single = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{k}={v}" for k, v in point.items()]))
+        single.sweep = {}
+        try:
+            validate(single)
+        except ConfigError as err:
+            raise ConfigError(f"sweep: the grid point {', '.join(f'{k}={v}' for k, v in point.items())} "
+                              f"is not valid: {err}") from None
 
 
 class View:
@@ -129,4 +178,4 @@ def plot(path: Path, cfg, summary: dict) -> None:
     fig.savefig(path)
 
 
-__all__ = ["View", "view", "num_settings", "row_values", "row_seeds", "summarize", "plot", "PLOT_FILE"]
+__all__ = ["swept", "sweep_grid", "check", "View", "view", "num_settings", "row_values", "row_seeds", "summarize", "plot", "PLOT_FILE"]

@@ -33,7 +33,7 @@ import numpy as np
 
 from ahpso_jax import envs
 from ahpso_jax import sweep as sweep_lib
-from ahpso_jax.algos import ddpg, hybrid, networks, ppo
+from ahpso_jax.algos import networks, registry
 from ahpso_jax.algos.evaluation import make_evaluate
 
 
@@ -78,53 +78,21 @@ class Trainer(NamedTuple):
 def sizes(cfg) -> tuple[int, int]:
     """(PPO iterations, env steps per PPO iteration per seed) of a run.
 
-    For `ahpso_ppo` the iterations are rounded down to whole cycles of
-    `swarm.interval` (the learning-rate schedule uses the same count).
+    The iterations are rounded down to whole segments (AHPSO-PPO's cycles of
+    `swarm.interval`; the learning-rate schedule uses the same count).
     """
     steps = cfg.ppo.num_envs * cfg.ppo.num_steps
     n = cfg.total_timesteps // steps
-    if cfg.algo == "ahpso_ppo":
-        n -= n % cfg.swarm.interval
-    return n, steps
+    return n - n % registry.get(cfg.algo).iterations_per_segment(cfg), steps
 
 
 def make_policy_actor(env, cfg):
-    """The actor module whose params the run saves: PPO's (also AHPSO-PPO's) or DDPG's."""
-    return ddpg.make_actor(env, cfg) if cfg.algo == "ddpg" else networks.make_actor(env, cfg.network)
+    """The actor module whose params the run saves (the algorithm's: `registry.Algorithm.make_actor`)."""
+    return registry.get(cfg.algo).make_actor(env, cfg)
 
 
 def make_env(cfg) -> envs.Env:
     return envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps)
-
-
-def _segments(env, cfg, n_iterations):
-    """The algorithm as (init, segment, n_segments, actor_params): a segment is what one step of
-    the outer scan does, returning per-iteration metrics [iterations_per_segment].
-
-    ppo: a segment is one iteration. ahpso_ppo: a cycle of `swarm.interval` iterations and a
-    swarm phase, whose metrics fill the cycle's last iteration (NaN on the others).
-    """
-    if cfg.algo in ("ppo", "ddpg"):
-        make = ppo.make_ppo if cfg.algo == "ppo" else ddpg.make_ddpg
-        init, iteration = make(env, cfg, n_iterations)
-
-        def segment(state):
-            state, metrics = iteration(state)
-            return state, jax.tree.map(lambda x: x[None], metrics)
-
-        return init, segment, n_iterations, lambda state: state.params
-
-    interval = cfg.swarm.interval
-    init, cycle, _ = hybrid.make_hybrid(env, cfg, n_iterations)
-
-    def segment(state):
-        state, metrics, phase = cycle(state)
-        last = jnp.arange(interval) == interval - 1
-        for name, value in phase.items():
-            metrics[name] = jnp.where(last, value, 0 if name in hybrid.STEP_METRICS else jnp.nan)
-        return state, metrics
-
-    return init, segment, n_iterations // interval, lambda state: state.ppo.params
 
 
 def map_seeds(f: Callable, xs):
@@ -161,14 +129,57 @@ def segments_per_chunk(cfg, num_segments: int) -> int:
     return num_segments if n == 0 or n >= num_segments else n
 
 
-def make_train(cfg, progress: Callable | None = None) -> Trainer:
-    """Build the pure training functions for `cfg`.
+def progress_every(num_segments: int, env_steps_per_row: int, sharded: bool) -> int:
+    """Segments between progress reports: one report per STEPS_PER_REPORT env steps a row, within
+    [MIN_PROGRESS_REPORTS, PROGRESS_REPORTS] reports a run (SHARDED_PROGRESS_REPORTS at most when
+    the rows are sharded over devices)."""
+    most = SHARDED_PROGRESS_REPORTS if sharded else PROGRESS_REPORTS
+    reports = min(most, max(MIN_PROGRESS_REPORTS, env_steps_per_row // STEPS_PER_REPORT))
+    return max(1, num_segments // reports)
+
+
+def seed_batching(deterministic: bool, num_local: int) -> Callable:
+    """`over_seeds(f, xs)`: `f` applied to each row of `xs` (leading axis), the results stacked.
+
+    vmapped (fast), or with `deterministic_batching` one row after another (`map_seeds`: a
+    row's numbers are then its own, whatever runs beside it). One row: no batch axis at all
+    (XLA's CPU code for size-1 batched matmuls is ~20% slower than unbatched).
+    """
+    if deterministic:
+        return map_seeds
+    if num_local == 1:
+        return lambda f, xs: jax.tree.map(lambda y: y[None], f(jax.tree.map(lambda x: x[0], xs)))
+    return lambda f, xs: jax.vmap(f)(xs)
+
+
+class DeviceWiring(NamedTuple):
+    """How the per-device functions become whole-run ones: on one device as they are; on a mesh
+    each under `shard_map` over its rows, the progress sums added across devices and sent by
+    device 0 alone."""
+
+    wrap: Callable  # (f, in_specs, out_specs) -> f on every device's rows
+    report_sums: Callable  # sums on this device -> sums of the run
+    is_reporter: Callable  # () -> bool: this device sends the progress report
+    first_row: Callable  # rows per device -> index of this device's first row
+
+
+def device_wiring(mesh) -> DeviceWiring:
+    if mesh is None:
+        return DeviceWiring(lambda f, in_specs, out_specs: f, lambda x: x, lambda: True, lambda n: 0)
+    return DeviceWiring(
+        lambda f, in_specs, out_specs: jax.shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=out_specs,
+                                                     check_vma=False),
+        lambda x: jax.lax.psum(x, "seed"),
+        lambda: jax.lax.axis_index("seed") == 0,
+        lambda n: jax.lax.axis_index("seed") * n)
+
+
+def make_train(cfg, progress: Callable | None = None, env: envs.Env | None = None) -> Trainer:
+    """Build the pure training functions for `cfg` (on `env`, if given, instead of `cfg.env`'s).
 
     `progress(segment, return_mean, env_steps)` is called from the host after
-    every `max(1, segments // reports)`-th segment (a PPO iteration, or an AHPSO-PPO
-    cycle) and the last, if given, where `reports` is one per STEPS_PER_REPORT env
-    steps a row, within [MIN_PROGRESS_REPORTS, PROGRESS_REPORTS] (at most
-    SHARDED_PROGRESS_REPORTS sharded): `return_mean` is the mean over seeds (NaN
+    every `progress_every(...)`-th segment (a PPO iteration, or an AHPSO-PPO
+    cycle) and the last, if given: `return_mean` is the mean over seeds (NaN
     while no episode has ended), `env_steps` the real env steps so far (PPO's
     and the swarm's) of all seeds together.
 
@@ -178,20 +189,30 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     segments (their metrics are zeros): one compiled chunk program serves every
     chunk, and a run resumed from a checkpoint runs the very same calls.
     """
-    env = make_env(cfg)
-    actor = make_policy_actor(env, cfg)
+    env = make_env(cfg) if env is None else env
+    algo = registry.get(cfg.algo)
+    actor = algo.make_actor(env, cfg)
     n_iterations, steps_per_iteration = sizes(cfg)
-    init, segment, n_segments, params_of = _segments(env, cfg, n_iterations)
+    per_segment = algo.iterations_per_segment(cfg)
+    n_segments = n_iterations // per_segment
+    own = algo.make(env, cfg, n_iterations)
+    params_of = own.params_of
     sweep_values = sweep_lib.row_values(cfg)  # {key: [rows]}; {} without a sweep
 
-    def algorithm(values):
-        """(init, segment) with one row's swept values in place of cfg's (cfg's own without a sweep)."""
-        return _segments(env, sweep_lib.view(cfg, values), n_iterations)[:2] if values else (init, segment)
+    def algorithm(values) -> registry.Segments:
+        """The algorithm with one row's swept values in place of cfg's (cfg's own without a sweep)."""
+        return algo.make(env, sweep_lib.view(cfg, values), n_iterations) if values else own
 
-    per_segment = n_iterations // n_segments
     eval_segments = cfg.eval_every // per_segment  # 0: no evaluations during training
     chunk_segments = segments_per_chunk(cfg, n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
+    num_rows = cfg.num_seeds * sweep_lib.num_settings(cfg)
+    mesh = seed_mesh(num_rows)
+    wiring = device_wiring(mesh)
+    num_local = num_rows if mesh is None else num_rows // mesh.size  # rows (seeds) per device
+    report_every = progress_every(n_segments, n_iterations * steps_per_iteration, mesh is not None)
+    over_seeds = seed_batching(cfg.deterministic_batching, num_local)
+    traces = []
 
     def finish(state, key):
         return evaluate(params_of(state)["actor"], key, cfg.eval_episodes).returns
@@ -199,42 +220,44 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     def flatten(metrics):  # [segments, per_segment, ...] -> [segments * per_segment, ...]
         return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), metrics)
 
-    traces = []
-
-    num_rows = cfg.num_seeds * sweep_lib.num_settings(cfg)
-    mesh = seed_mesh(num_rows)
-    num_local = num_rows if mesh is None else num_rows // mesh.size  # rows (seeds) per device
-    most = PROGRESS_REPORTS if mesh is None else SHARDED_PROGRESS_REPORTS
-    reports = min(most, max(MIN_PROGRESS_REPORTS, n_iterations * steps_per_iteration // STEPS_PER_REPORT))
-    progress_every = max(1, n_segments // reports)
-    if cfg.deterministic_batching:
-        over_seeds = map_seeds
-    elif num_local == 1:  # no batch axis at all: XLA's CPU code for size-1 batched matmuls is ~20% slower
-        over_seeds = lambda f, xs: jax.tree.map(lambda y: y[None], f(jax.tree.map(lambda x: x[0], xs)))  # noqa: E731
-    else:
-        over_seeds = lambda f, xs: jax.vmap(f)(xs)  # noqa: E731
-
-    # Each *_local function runs on one device's seeds [num_local]: `over_seeds` runs each
-    # segment for all of them, vmapped (fast) or one after another (`map_seeds`: a seed's
-    # numbers are then its own, whatever runs beside it).
+    # Each *_local function runs on one device's rows [num_local].
     def split_keys(keys):  # elementwise threefry: batch-size independent
         split = jax.vmap(jax.random.split)(keys)
         return split[:, 0], split[:, 1]
 
     def init_local(keys):
-        rows = jnp.arange(keys.shape[0]) + (0 if mesh is None else jax.lax.axis_index("seed") * keys.shape[0])
+        rows = jnp.arange(keys.shape[0]) + wiring.first_row(keys.shape[0])
         values = {k: jnp.asarray(v)[rows] for k, v in sweep_values.items()}
-        state = over_seeds(lambda a: algorithm(a[1])[0](a[0]), (split_keys(keys)[0], values))
+        state = over_seeds(lambda a: algorithm(a[1]).init(a[0]), (split_keys(keys)[0], values))
         return Carry(state, jnp.zeros(keys.shape[0], jnp.float32), values)
+
+    def report(i, metrics, swarm_steps):
+        """Send the progress callback from segment `i` if it is due (every `report_every`-th and the last)."""
+        due = (((i + 1) % report_every == 0) | (i == n_segments - 1)) & (i < n_segments)
+        returns = metrics["return_mean"][-1]
+        finite = jnp.isfinite(returns)
+        sums = jnp.stack([jnp.where(finite, returns, 0.0).sum(), finite.sum().astype(jnp.float32),
+                          swarm_steps.sum()])
+
+        def send(sums):
+            # the sums cross devices only on the segments that report: each crossing is a
+            # synchronisation of the devices (docs/performance.md, sharded progress)
+            sums = wiring.report_sums(sums)
+            steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_rows) + sums[2]
+            jax.lax.cond(wiring.is_reporter(), lambda: jax.debug.callback(
+                progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
+
+        # `i` is the scan index, not batched over rows and the same on every device: the cond
+        # runs one branch, and every device takes it, as the collective in `send` needs
+        jax.lax.cond(due, send, lambda sums: None, sums)
 
     def chunk_local(carry, first, length):
         """`length` segments from segment `first`; segments past the run's end are skipped."""
-
         values = carry.values
 
         def step(state):
-            state, metrics = over_seeds(lambda a: algorithm(a[1])[1](a[0]), (state, values))  # [local rows, per_segment]
-            return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, local rows]
+            state, metrics = over_seeds(lambda a: algorithm(a[1]).segment(a[0]), (state, values))  # [rows, per_segment]
+            return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, rows]
 
         padded = length * (n_segments // length) != n_segments  # the last chunk runs past the end
 
@@ -251,28 +274,11 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
             if "env_steps_swarm_phase" in metrics:  # float: a display count
                 swarm_steps = swarm_steps + metrics["env_steps_swarm_phase"].sum(0).astype(jnp.float32)
             if progress is not None:
-                report = (((i + 1) % progress_every == 0) | (i == n_segments - 1)) & (i < n_segments)
-                returns = metrics["return_mean"][-1]
-                finite = jnp.isfinite(returns)
-                sums = jnp.stack([jnp.where(finite, returns, 0.0).sum(), finite.sum().astype(jnp.float32),
-                                  swarm_steps.sum()])
-
-                def send(sums):
-                    # the sums cross devices only on the segments that report: each crossing is a
-                    # synchronisation of the devices (~5 ms for 2 on this CPU; every segment's cost
-                    # 8 sharded seeds of PureJaxRL's work 8.9 -> 13.8 s)
-                    sums = report_sums(sums)
-                    steps = (i + 1).astype(jnp.float32) * (per_segment * steps_per_iteration * num_rows) + sums[2]
-                    jax.lax.cond(is_reporter(), lambda: jax.debug.callback(
-                        progress, i, sums[0] / sums[1], steps, ordered=False), lambda: None)
-
-                # `i` is the scan index, not batched over seeds and the same on every device: the cond
-                # runs one branch, and every device takes it, as the collective in `send` needs
-                jax.lax.cond(report, send, lambda sums: None, sums)
+                report(i, metrics, swarm_steps)
             return Carry(state, swarm_steps, values), metrics
 
         carry, metrics = jax.lax.scan(body, carry, jnp.arange(length))
-        return carry, flatten(metrics)  # [length * per_segment, local seeds]
+        return carry, flatten(metrics)  # [length * per_segment, local rows]
 
     def evaluate_during(state, i):
         """`eval_return` [per_segment, local rows]: NaN but on the last iteration of every
@@ -298,26 +304,13 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
         carry, metrics = chunk_local(init_local(keys), jnp.int32(0), n_segments)
         return carry.state, metrics, finish_local(carry, keys)
 
-    def chunk_of_length(length):
-        return lambda carry, first: chunk_local(carry, first, length)
-
-    if mesh is None:
-        report_sums, is_reporter = (lambda x: x), (lambda: True)
-        init_seeds, chunk_seeds, finish_seeds, train_seeds = (init_local, chunk_of_length(chunk_segments),
-                                                              finish_local, train_local)
-    else:  # one program per device over its seeds; the progress sums are added across devices
-        report_sums = lambda x: jax.lax.psum(x, "seed")  # noqa: E731
-        is_reporter = lambda: jax.lax.axis_index("seed") == 0  # noqa: E731
-        seed, per_iteration, scalar = jax.sharding.PartitionSpec("seed"), jax.sharding.PartitionSpec(None, "seed"), \
-            jax.sharding.PartitionSpec()
-
-        def on_mesh(f, in_specs, out_specs):
-            return jax.shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
-
-        init_seeds = on_mesh(init_local, seed, seed)
-        chunk_seeds = on_mesh(chunk_of_length(chunk_segments), (seed, scalar), (seed, per_iteration))
-        finish_seeds = on_mesh(finish_local, (seed, seed), seed)
-        train_seeds = on_mesh(train_local, seed, (seed, per_iteration, seed))
+    rows, per_iteration, scalar = (jax.sharding.PartitionSpec("seed"), jax.sharding.PartitionSpec(None, "seed"),
+                                   jax.sharding.PartitionSpec())
+    init_rows = wiring.wrap(init_local, rows, rows)
+    chunk_rows = wiring.wrap(lambda carry, first: chunk_local(carry, first, chunk_segments), (rows, scalar),
+                             (rows, per_iteration))
+    finish_rows = wiring.wrap(finish_local, (rows, rows), rows)
+    train_rows = wiring.wrap(train_local, rows, (rows, per_iteration, rows))
 
     def check(keys):
         if keys.shape[0] != num_rows:
@@ -328,22 +321,22 @@ def make_train(cfg, progress: Callable | None = None) -> Trainer:
     def train(keys):
         traces.append(keys.shape)  # runs at trace time only
         check(keys)
-        return train_seeds(keys)  # state [S, ...], metrics [I, S], final [S, E]
+        return train_rows(keys)  # state [S, ...], metrics [I, S], final [S, E]
 
     def init_carry(keys):
         check(keys)
-        return init_seeds(keys)
+        return init_rows(keys)
 
     def run_chunk(carry, first):
         traces.append("chunk")
-        return chunk_seeds(carry, jnp.asarray(first, jnp.int32))
+        return chunk_rows(carry, jnp.asarray(first, jnp.int32))
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)
-        state, metrics = jax.lax.scan(lambda s, _: segment(s), init(k_init), None, n_segments)
+        state, metrics = jax.lax.scan(lambda s, _: own.segment(s), own.init(k_init), None, n_segments)
         return state, flatten(metrics), finish(state, k_eval)
 
-    return Trainer(train, train_one, init_carry, run_chunk, finish_seeds, env, actor, n_iterations,
+    return Trainer(train, train_one, init_carry, run_chunk, finish_rows, env, actor, n_iterations,
                    steps_per_iteration, n_segments, chunk_segments, num_rows, params_of, traces)
 
 

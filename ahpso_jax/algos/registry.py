@@ -1,0 +1,120 @@
+"""The algorithms by name (`algo=`), and the small protocol each one meets.
+
+An algorithm is an `Algorithm`: `make(env, cfg, num_iterations)` returns its
+`Segments`, three pure functions the trainer (`training.py`) scans:
+
+- `init(key) -> state`: a pytree, everything the algorithm carries;
+- `segment(state) -> (state, metrics)`: one step of the outer scan, which is
+  `iterations_per_segment(cfg)` PPO-sized iterations (`ppo.num_envs *
+  ppo.num_steps` env steps of the learner's own each). `metrics` maps names to
+  arrays `[iterations_per_segment]`; every algorithm returns `return_mean`
+  (the mean return of the training episodes that ended, NaN if none) and
+  `episodes`; swarm env steps go in `env_steps_swarm_phase` (0 where none);
+  the rest are the algorithm's own (`metrics.csv` columns);
+- `params_of(state) -> {"actor": ..., "critic": ...}`: what the run saves;
+  `make_actor(env, cfg)` is the Flax module those actor params belong to.
+
+`groups` names the config groups it reads (their `SWEEPABLE` keys can be
+swept), `check(cfg)` raises `ConfigError` for settings of those groups that are
+fine alone but not together, and `unit` names a segment on the progress bar.
+Adding an algorithm: its module, its config group (`config.py`), and one
+`register` call (docs/extending.md).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ahpso_jax.algos import ddpg, hybrid, networks, ppo
+from ahpso_jax.errors import ConfigError
+
+
+class Segments(NamedTuple):
+    init: Callable  # key -> state
+    segment: Callable  # state -> (state, {name: [iterations_per_segment]})
+    params_of: Callable  # state -> {"actor": ..., "critic": ...}
+
+
+class Algorithm(NamedTuple):
+    make: Callable  # (env, cfg, num_iterations) -> Segments
+    make_actor: Callable  # (env, cfg) -> the actor module of the saved params
+    groups: tuple  # the config groups it reads
+    iterations_per_segment: Callable = lambda cfg: 1
+    unit: str = "it"
+    check: Callable = lambda cfg: None
+
+
+def one_iteration_segments(make_iteration: Callable) -> Callable:
+    """`make` for an algorithm whose segment is one iteration: `make_iteration(env, cfg, n) ->
+    (init, iteration)`, `iteration(state) -> (state, {name: scalar})`, and a state with `.params`."""
+
+    def make(env, cfg, num_iterations) -> Segments:
+        init, iteration = make_iteration(env, cfg, num_iterations)
+
+        def segment(state):
+            state, metrics = iteration(state)
+            return state, jax.tree.map(lambda x: x[None], metrics)
+
+        return Segments(init, segment, lambda state: state.params)
+
+    return make
+
+
+def make_hybrid_segments(env, cfg, num_iterations) -> Segments:
+    """A segment is a cycle: `swarm.interval` PPO iterations, then the phase, whose metrics fill
+    the cycle's last iteration (NaN on the others; the step counts 0)."""
+    interval = cfg.swarm.interval
+    init, cycle, _ = hybrid.make_hybrid(env, cfg, num_iterations)
+
+    def segment(state):
+        state, metrics, phase = cycle(state)
+        last = jnp.arange(interval) == interval - 1
+        for name, value in phase.items():
+            metrics[name] = jnp.where(last, value, 0 if name in hybrid.STEP_METRICS else jnp.nan)
+        return state, metrics
+
+    return Segments(init, segment, lambda state: state.ppo.params)
+
+
+def _check_hybrid(cfg) -> None:
+    batch, interval = cfg.ppo.num_envs * cfg.ppo.num_steps, cfg.swarm.interval
+    if cfg.total_timesteps < batch * interval:
+        raise ConfigError(f"total_timesteps={cfg.total_timesteps} must be >= ppo.num_envs * ppo.num_steps * "
+                          f"swarm.interval = {batch * interval} (one AHPSO-PPO cycle)")
+    if cfg.eval_every % interval:
+        raise ConfigError(f"eval_every={cfg.eval_every} must be a multiple of swarm.interval={interval} "
+                          "(AHPSO-PPO's evaluations fall between cycles)")
+
+
+def _check_ddpg(cfg) -> None:
+    batch, d = cfg.ppo.num_envs * cfg.ppo.num_steps, cfg.ddpg
+    if batch % d.num_envs:
+        raise ConfigError(f"ddpg.num_envs={d.num_envs} must divide ppo.num_envs * ppo.num_steps = {batch} "
+                          "(one iteration)")
+    if d.warmup_steps >= cfg.total_timesteps:
+        raise ConfigError(f"ddpg.warmup_steps={d.warmup_steps} must be < total_timesteps={cfg.total_timesteps} "
+                          "(no update would ever run)")
+
+
+ALGORITHMS: dict[str, Algorithm] = {}
+
+
+def register(name: str, algorithm: Algorithm) -> None:
+    """Make `algorithm` available as `algo=<name>`."""
+    ALGORITHMS[name] = algorithm
+
+
+def get(name: str) -> Algorithm:
+    if name not in ALGORITHMS:
+        raise ConfigError(f"algo={name!r} is not an algorithm; valid: {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name]
+
+
+register("ahpso_ppo", Algorithm(make_hybrid_segments, lambda env, cfg: networks.make_actor(env, cfg.network),
+                                ("ppo", "network", "swarm"), lambda cfg: cfg.swarm.interval, "cycle", _check_hybrid))
+register("ppo", Algorithm(one_iteration_segments(ppo.make_ppo), lambda env, cfg: networks.make_actor(env, cfg.network),
+                          ("ppo", "network")))
+register("ddpg", Algorithm(one_iteration_segments(ddpg.make_ddpg), ddpg.make_actor, ("ddpg",), check=_check_ddpg))
