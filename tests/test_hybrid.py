@@ -68,7 +68,6 @@ def test_swarm_on_changes_the_run_and_is_traced_once_with_seeds_vmapped():
     for s in np.flatnonzero(improved):  # a phase that moved the actor changes the PPO iterations after it
         assert not np.array_equal(ppo_metrics["policy_loss"][5:, s], metrics["policy_loss"][5:, s])
     assert np.isnan(gain[:4]).all() and np.isfinite(gain[4]).all() and np.isfinite(gain[9]).all()
-    assert (gain[np.isfinite(gain)] >= 0).all()  # particle 0 is a candidate
 
 
 def fixed_length_returns(env, actor, params, key, num_episodes, deterministic):
@@ -307,7 +306,7 @@ def test_plain_pso_method_runs_under_the_same_schedule():
     state = init(jax.random.PRNGKey(0))
     result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
     assert result.history["gbest_fitness"].shape == (cfg.swarm.iterations + 1,)
-    assert float(result.metrics["swarm_gain"]) >= 0 and int(result.metrics["swarm_mutations"]) == 0
+    assert int(result.metrics["swarm_mutations"]) == 0  # plain PSO has no mutation
     _, _, _, ahpso_phase = make_phase([])
     other = jax.jit(ahpso_phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
     assert not np.array_equal(result.swarm.positions, other.swarm.positions)

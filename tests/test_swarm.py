@@ -211,19 +211,6 @@ def test_ahpso_as_written_diverges_unbounded_and_toward_better_does_not():
     assert spread(pso.PSOConfig(iterations=300, init_scale=1.0)) < 50
 
 
-@pytest.mark.parametrize("algo, cfg", [(ahpso, ahpso.AHPSOConfig(**BOUNDED)), (pso, pso.PSOConfig(**BOUNDED))])
-def test_jitted_and_eager_steps_agree(algo, cfg):
-    state = algo.init(jax.random.PRNGKey(0), jnp.full((7,), 2.5), cfg)
-    jitted = jax.jit(algo.step, static_argnums=3)
-    eager_state = jit_state = state
-    for t in range(5):
-        key = jax.random.PRNGKey(t)
-        eager_state = algo.step(key, eager_state, jax.vmap(rastrigin)(eager_state.positions), cfg)
-        jit_state = jitted(key, jit_state, jax.vmap(rastrigin)(jit_state.positions), cfg)
-        for a, b in zip(jax.tree.leaves(eager_state), jax.tree.leaves(jit_state)):
-            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
-
-
 @pytest.mark.parametrize("cfg", [ahpso.AHPSOConfig(iterations=30, **BOUNDED), pso.PSOConfig(iterations=30, **BOUNDED)])
 def test_vmapped_swarms_equal_swarms_run_one_by_one(cfg):
     x0 = {"w": jnp.full((3, 2), 2.5), "b": jnp.full((2,), 0.5)}

@@ -1,4 +1,4 @@
-"""Vmapped sweeps (`sweep.<key>=[...]`): bad keys refused, every sweepable key traces, and a swept
+"""Vmapped sweeps (`sweep.<key>=[...]`): bad keys refused, every sweepable key changes the run, and a swept
 row is the plain run with that value, bit for bit."""
 
 import csv
@@ -39,26 +39,68 @@ def test_bad_sweeps_are_refused_in_one_line(args, message, capsys):
 
 def test_grid_is_the_product_first_key_slowest_and_rows_are_setting_major():
     cfg = config.load(["num_seeds=2", "sweep.ppo.lr=[1e-4,1e-3]", "sweep.swarm.sigma=[0.1,0.2,0.3]"])
-    grid = config.sweep_grid(cfg)
+    grid = sweep.sweep_grid(cfg)
     assert grid == [{"ppo.lr": a, "swarm.sigma": b} for a in (1e-4, 1e-3) for b in (0.1, 0.2, 0.3)]
     values = sweep.row_values(cfg)
     assert values["ppo.lr"].tolist() == pytest.approx([1e-4] * 6 + [1e-3] * 6)
     assert values["swarm.sigma"].tolist() == pytest.approx([0.1, 0.1, 0.2, 0.2, 0.3, 0.3] * 2)
     assert sweep.row_seeds(cfg) == [0, 1] * 6
-    assert config.sweep_grid(config.load([])) == [{}] and sweep.row_values(config.load([])) == {}
+    assert sweep.sweep_grid(config.load([])) == [{}] and sweep.row_values(config.load([])) == {}
+
+
+# a value of every sweepable key that must change a short run (from the base configs below)
+CHANGED = {
+    "ppo.lr": 1e-2, "ppo.gamma": 0.9, "ppo.gae_lambda": 0.5, "ppo.clip_eps": 0.01, "ppo.ent_coef": 0.5,
+    "ppo.vf_coef": 2.0, "ppo.max_grad_norm": 0.01,
+    "swarm.w_max": 0.95, "swarm.w_min": 0.1, "swarm.c1_max": 3.0, "swarm.c1_min": 1.0, "swarm.c2_min": 1.0,
+    "swarm.c2_max": 3.0, "swarm.sigma": 0.5, "swarm.init_scale": 0.2, "swarm.v_max": 0.01,
+    "swarm.stagnation_limit": 1, "swarm.elite_streak": 1,
+    "ddpg.noise": 0.5, "ddpg.random_action_prob": 0.5, "ddpg.gamma": 0.5, "ddpg.tau": 0.5, "ddpg.actor_lr": 1e-2,
+    "ddpg.critic_lr": 1e-2, "ddpg.warmup_steps": 400,
+}
+SMALL = ["env=cartpole", "total_timesteps=2048", "ppo.num_envs=4", "ppo.num_steps=64", "max_episode_steps=20",
+         "swarm.interval=1", "swarm.iterations=6", "swarm.num_particles=6", "swarm.stagnation_limit=2",
+         "ddpg.warmup_steps=128", "ddpg.batch_size=32"]
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
-def test_every_sweepable_key_traces(algo):
-    """All of the algorithm's sweepable keys at once, as traced values: no Python branch on them."""
-    base = [f"algo={algo}", "env=cartpole", "total_timesteps=10240", "progress=false"]
-    keys = config._sweepable_keys(config.load(base))
-    assert len(keys) >= 7
-    defaults = config.load(base)
-    cfg = config.load(base + [f"sweep.{k}=[{OmegaConf.select(defaults, k)}]" for k in keys])
-    trainer = training.make_train(cfg)
-    _, metrics, final = jax.eval_shape(trainer.train, training.seed_keys(cfg))
-    assert final.shape == (1, cfg.eval_episodes)
+def test_every_sweepable_key_changes_the_run(algo):
+    """Rows that each change one sweepable key from the base config, vmapped as a sweep's rows are
+    (the values traced, read through `sweep.view`): every row's learner after two segments (and, for
+    AHPSO-PPO, its swarm after one phase) differs from the base row's. A key the algorithm reads
+    from `cfg` instead of the view, or never reads, leaves its row equal to the base."""
+    from jax.flatten_util import ravel_pytree
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ahpso_jax.algos import hybrid, registry
+
+    cfg = config.load([f"algo={algo}", *SMALL])
+    keys = config.sweepable_keys(cfg)
+    assert len(keys) >= 7 and set(keys) <= set(CHANGED), set(keys) - set(CHANGED)
+    rows = [{}] + [{k: CHANGED[k]} for k in keys]
+    values = {k: jnp.asarray([r.get(k, OmegaConf.select(cfg, k)) for r in rows],
+                             jnp.int32 if isinstance(CHANGED[k], int) else jnp.float32) for k in keys}
+    env = training.make_env(cfg)
+    n_iterations = training.sizes(cfg)[0]
+
+    def run(values):
+        view = sweep.view(cfg, values)
+        algorithm = registry.get(algo).make(env, view, n_iterations)
+        state = algorithm.init(jax.random.PRNGKey(0))
+        for _ in range(2):
+            state, _ = algorithm.segment(state)
+        out = [ravel_pytree(algorithm.params_of(state))[0]]
+        if algo == "ahpso_ppo":
+            init, _, phase = hybrid.make_hybrid(env, view, n_iterations)
+            start = init(jax.random.PRNGKey(0))
+            out.append(phase(start.ppo.params, start.critic_opt_state, jax.random.PRNGKey(1), 1e-3)
+                       .swarm.positions.ravel())
+        return jnp.concatenate(out)
+
+    out = np.asarray(jax.jit(jax.vmap(run))(values))
+    unchanged = [k for i, k in enumerate(keys) if np.array_equal(out[i + 1], out[0])]
+    assert not unchanged, f"sweeping these changed nothing: {unchanged}"
 
 
 def _rows(path):
