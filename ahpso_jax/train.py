@@ -26,6 +26,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from ahpso_jax import host_devices
+from ahpso_jax.algos import registry
 from ahpso_jax.run import checkpoint as checkpoint_lib
 from ahpso_jax.run import distributed
 from ahpso_jax import config as config_lib
@@ -38,6 +39,9 @@ from ahpso_jax.training import compiler_options, make_train, seed_keys
 # metrics whose NaN or inf stops a run (DDPG's losses are NaN by design during its warm-up;
 # its parameters are checked instead)
 CHECKED_METRICS = ("policy_loss", "value_loss", "return_mean")
+# a value loss this many times the squared return scale is a run diverging without a NaN (e.g.
+# ppo.lr=1e6: value loss ~1e14 at returns ~10); a learning run's stays within a few times it
+DIVERGENCE_METRICS, DIVERGENCE_FACTOR = ("value_loss", "critic_loss"), 1e4
 
 
 class Interrupted(Exception):
@@ -159,9 +163,10 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
 
         log = TensorBoardLog(run_dir, history.iterations_done)
 
-    progress.begin(n_segments, unit="cycle" if cfg.algo == "ahpso_ppo" else "it", done=history.segments_done,
+    progress.begin(n_segments, unit=registry.get(cfg.algo).unit, done=history.segments_done,
                    elapsed=history.elapsed())
     t_resumed, elapsed_before = time.perf_counter(), history.elapsed()
+    diverged = False  # warned once a run
     try:
         with _stop_requests() as stop:
             while history.segments_done < n_segments:
@@ -182,6 +187,8 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
                     steps = float(np.sum(shared["env_steps"][last - 1] - (shared["env_steps"][first - 1] if first else 0)))
                     log.write(metrics, shared, first, last, steps / max(time.perf_counter() - t_chunk, 1e-9))
                 _check_finite(history, first, last, distributed.gather(trainer.params_of(carry.state)), run_dir)
+                if not diverged and main:
+                    diverged = _warn_divergence(history, first, last)
                 if checkpointing:
                     state = [np.array(x) for x in jax.tree.leaves(distributed.gather(carry))]
                     if main:
@@ -225,6 +232,17 @@ def _check_finite(history: History, first: int, last: int, params, run_dir: Path
         raise NonFinite(f"non-finite parameters after iterations {first}-{last - 1}{_last_good(run_dir)}")
 
 
+def _warn_divergence(history: History, first: int, last: int) -> bool:
+    """One warning line, the first time a loss grows DIVERGENCE_FACTOR-fold; True if it warned."""
+    found = history.first_divergence(first, last, DIVERGENCE_METRICS, DIVERGENCE_FACTOR)
+    if found is None:
+        return False
+    name, i, s, value, scale = found
+    print(f"warning: {name}={value:.3g} at iteration {i} (seed index {s}), {value / scale:.1g}x the squared "
+          f"return scale ({scale ** 0.5:.3g}): the run is diverging (a smaller learning rate?)", file=sys.stderr)
+    return True
+
+
 def _last_good(run_dir: Path | None) -> str:
     if run_dir is None:  # not process 0
         return ""
@@ -265,7 +283,7 @@ def _summary(cfg, trainer, history, metrics, shared, final_returns, compile_time
         "devices": len(jax.devices()),  # the seed axis is sharded over those that divide the rows
         "processes": jax.process_count(),
     }
-    if config_lib.swept(cfg):
+    if sweep_lib.swept(cfg):
         summary["sweep"] = sweep_lib.summarize(cfg, final_returns)
     if "swarm_gain" in metrics and total_swarm:
         on_phase = np.isfinite(metrics["swarm_gain"])  # [iterations, seeds]: the phases that ran

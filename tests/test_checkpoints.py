@@ -128,10 +128,14 @@ def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
         import ahpso_jax
 
         ahpso_jax.load_policy(run)
+    unfinished = run / "checkpoints" / "99999.orbax-checkpoint-tmp"  # as a kill mid-write leaves it
+    (unfinished / "state").mkdir(parents=True, exist_ok=True)
 
     result = run_cli([f"resume={run.name}", "progress=false"], cwd=work, timeout=TIMEOUT)
     assert result.returncode == 0, result.stderr
     assert "resuming" in result.stderr
+    assert "resume: removed 99999.orbax-checkpoint-tmp" in result.stderr and not unfinished.exists()
+    assert "absl" not in result.stderr, result.stderr  # orbax's own lines read as errors
     assert_same_result(run, reference(algo))
     steps = [s for s, _ in read_scalars(run)["train/return"]]
     assert steps == sorted(set(steps))  # the purge hides what was logged after the checkpoint
@@ -184,6 +188,16 @@ def test_nan_stops_the_run_naming_the_iteration(work):
     assert last.startswith("error: non-finite policy_loss at iteration 0"), result.stderr
     assert (work / "nan" / "INCOMPLETE").read_text().startswith("failed: NonFinite")
     assert not (work / "nan" / "summary.json").exists()
+
+
+def test_divergence_without_a_nan_is_warned_once(work):
+    """ppo.lr=1e6 never produces a NaN: its value loss sits near 1e14 while the returns are ~10."""
+    result = run_cli(["algo=ppo", "env=cartpole", "total_timesteps=20480", "checkpoint_every=5", "ppo.lr=1e6",
+                      "run_dir=diverged", *COMMON], cwd=work, timeout=TIMEOUT)
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and warnings[0].startswith("warning: value_loss=") and "at iteration 0" in warnings[0]
+    assert "diverging" in warnings[0]
 
 
 def test_unwritable_run_dir_fails_before_compiling(tmp_path):

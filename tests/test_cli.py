@@ -36,6 +36,7 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     assert times == sorted(times) and times[-1] > 0
     assert (run / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
     assert "train:" in result.stderr  # the progress bar
+    assert "warning:" not in result.stderr  # a run that learns is not called diverging
     assert not list(tmp_path.glob(".*incomplete*")) and not (run / "INCOMPLETE").exists()
 
     policy = ahpso_jax.load_policy(run)

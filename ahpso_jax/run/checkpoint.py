@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import shutil
 import sys
@@ -33,6 +34,15 @@ from omegaconf import OmegaConf
 # keys that cannot change a run's numbers: `resume=` accepts them, the fingerprint ignores them
 RESUMABLE_KEYS = ("progress", "logger", "distributed")
 MANIFEST = "sha256.json"  # our digests of the files orbax wrote, checked before orbax reads them
+
+
+class _QuietOrbax(logging.Filter):
+    """Drops orbax's own info and warning lines ("Attempted to create temporary directory ...
+    Removing existing directory since it is not finalized", "Metadata file does not exist"): on a
+    resume they read as errors, and what they describe is reported here in our own lines."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= logging.ERROR or "orbax" not in record.pathname
 
 
 class CheckpointError(ValueError):
@@ -77,6 +87,9 @@ class Checkpoints:
         self.directory = Path(directory)
         self.fingerprint = fingerprint
         self._saving = None  # the step being written in the background
+        self._quiet = _QuietOrbax()
+        logging.getLogger("absl").addFilter(self._quiet)
+        self._remove_unfinished()
         # async: `save` returns once orbax has the arrays (~10 ms here, against ~50 ms for the
         # whole write of a pendulum run's state); the write overlaps the next chunk
         # in a multi-process run only process 0 saves (the carry is gathered onto it): orbax must
@@ -87,6 +100,12 @@ class Checkpoints:
             self.directory.absolute(),
             options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=True,
                                                  multiprocessing_options=solo))
+
+    def _remove_unfinished(self) -> None:
+        """A kill while orbax wrote a checkpoint leaves its temporary folder: remove it, in one line."""
+        for folder in sorted(self.directory.glob("*.orbax-checkpoint-tmp*")):
+            shutil.rmtree(folder, ignore_errors=True)
+            print(f"resume: removed {folder.name}, a checkpoint the run did not finish writing", file=sys.stderr)
 
     def save(self, segments_done: int, leaves: list, history_state: dict) -> None:
         meta = {"segments_done": segments_done, "fingerprint": self.fingerprint, "leaves": _layout(leaves)}
@@ -153,3 +172,4 @@ class Checkpoints:
         """Finish the last save, then release orbax's threads."""
         self.settle()
         self._manager.close()
+        logging.getLogger("absl").removeFilter(self._quiet)

@@ -94,3 +94,23 @@ class History:
                 if bad.any():
                     return name, i, int(np.flatnonzero(bad)[0])
         return None
+
+    def first_divergence(self, first: int, last: int, names, factor: float):
+        """(metric, iteration, seed index, value, scale) of the first loss among `names` in
+        iterations [first, last) above `factor` times its seed's return scale squared: the largest
+        |training return| so far (at least 1). A value loss is a squared error of targets no larger
+        than the returns, so it stays within a few times that scale while the run learns."""
+        if "return_mean" not in self.metrics:
+            return None
+        returns = np.abs(self.metrics["return_mean"][:last])
+        with np.errstate(all="ignore"):
+            scale = np.fmax(np.nanmax(np.where(np.isfinite(returns), returns, np.nan), axis=0), 1.0) ** 2
+        scale = np.where(np.isfinite(scale), scale, 1.0)  # no episode ended yet
+        for i in range(first, last):
+            for name in names:
+                if name in self.metrics:
+                    over = self.metrics[name][i] > factor * scale  # NaN compares False
+                    if over.any():
+                        s = int(np.flatnonzero(over)[0])
+                        return name, i, s, float(self.metrics[name][i, s]), float(scale[s])
+        return None
