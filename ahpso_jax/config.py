@@ -20,7 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.algos import registry
-from ahpso_jax.envs import ENV_NAMES
+from ahpso_jax import envs
 from ahpso_jax.errors import ConfigError
 from ahpso_jax.swarm.ahpso import AHPSOConfig
 from ahpso_jax.swarm.pso import PSOConfig
@@ -338,8 +338,7 @@ def load(overrides: list[str] | None = None) -> DictConfig:
         merged_cli = OmegaConf.merge(schema, cli)  # checks keys and types before env lookup
         preset = _preset(merged_cli.preset)
         env = OmegaConf.merge(schema, preset, cli).env
-        if env not in ENV_NAMES:
-            raise ConfigError(f"env={env!r} is not an environment; valid: {', '.join(ENV_NAMES)}")
+        envs.check_name(env)
         cfg = OmegaConf.merge(schema, _env_defaults(env), preset, cli)
     except OmegaConfBaseException as err:
         raise ConfigError(_one_line(err)) from None
@@ -357,7 +356,7 @@ def _group_class(name: str):
 
 def _check_run(cfg) -> None:
     """The top-level keys."""
-    _require(cfg.env in ENV_NAMES, f"env={cfg.env!r} is not an environment; valid: {', '.join(ENV_NAMES)}")
+    envs.check_name(cfg.env)
     registry.get(cfg.algo)
     _require(cfg.num_seeds >= 1, f"num_seeds={cfg.num_seeds} must be >= 1")
     _require(cfg.seed >= 0, f"seed={cfg.seed} must be >= 0")

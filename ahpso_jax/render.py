@@ -1,10 +1,11 @@
-"""A trained policy's episode as an animation: the cart and pole drawn with matplotlib, saved
-as a GIF (Pillow).
+"""A trained policy's episode as an animation, drawn with matplotlib and saved as a GIF (Pillow).
 
 MuJoCo's own renderer needs an OpenGL context (EGL or OSMesa), which a headless
 CPU machine or a CI runner usually lacks, so the frames are drawn from the
-observations instead: the cart's position and the pole's angle are in them for
-every env here. The episode is played in one compiled scan with the
+observations instead. A task with a pose in `POSE` (the cart's position and the
+pole's angle in its observation) is drawn as a cart and pole; any other task
+(a gymnax one, a user's own) as its observation and action over the episode,
+a cursor marking the step. The episode is played in one compiled scan with the
 deterministic policy; frames stop at the episode's end.
 """
 
@@ -29,8 +30,8 @@ POSE = {
 
 
 def play_episode(run_dir, seed_index: int = 0, seed: int = 0):
-    """(observations [steps + 1, obs], return) of one deterministic episode of seed
-    `seed_index`'s saved actor, from the start state drawn with `seed`."""
+    """(observations [steps + 1, obs], actions [steps, action_size], return) of one deterministic
+    episode of seed `seed_index`'s saved actor, from the start state drawn with `seed`."""
     run_dir = Path(run_dir)
     run_dir_lib.require_complete(run_dir)
     cfg = run_dir_lib.load_config(run_dir)
@@ -48,14 +49,15 @@ def play_episode(run_dir, seed_index: int = 0, seed: int = 0):
             state, alive = carry
             action = networks.mode(actor.apply(params, state.obs), env.discrete)
             state_next, out = env.step(key, state, action)
-            return (state_next, alive & ~out.done), (out.final_obs, out.reward * alive, alive)
+            played = jnp.reshape(action, (-1,)).astype(jnp.float32)
+            return (state_next, alive & ~out.done), (out.final_obs, played, out.reward * alive, alive)
 
         start = env.reset(key)
-        _, (obs, rewards, alive) = jax.lax.scan(step, (start, jnp.bool_(True)), None, env.max_episode_steps)
-        return start.obs, obs, rewards.sum(), alive.sum()
+        _, (obs, actions, rewards, alive) = jax.lax.scan(step, (start, jnp.bool_(True)), None, env.max_episode_steps)
+        return start.obs, obs, actions, rewards.sum(), alive.sum()
 
-    first, obs, total, steps = jax.device_get(play(jax.random.PRNGKey(seed)))
-    return np.concatenate([first[None], obs[: int(steps)]]), float(total)
+    first, obs, actions, total, steps = jax.device_get(play(jax.random.PRNGKey(seed)))
+    return np.concatenate([first[None], obs[: int(steps)]]), actions[: int(steps)], float(total)
 
 
 def save_gif(observations: np.ndarray, env_name: str, path, fps: int = 25, every: int = 2,
@@ -67,8 +69,6 @@ def save_gif(observations: np.ndarray, env_name: str, path, fps: int = 25, every
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
-    if env_name not in POSE:
-        raise ValueError(f"no drawing for env={env_name!r}; valid: {', '.join(POSE)}")
     ix, itheta, length, track = POSE[env_name]
     frames = observations[::every]
     fig = Figure(figsize=(5, 2.6), dpi=80)  # no pyplot: a notebook's own backend is left as it is
@@ -100,9 +100,47 @@ def save_gif(observations: np.ndarray, env_name: str, path, fps: int = 25, every
     return path
 
 
+def save_trace_gif(observations: np.ndarray, actions: np.ndarray, path, fps: int = 25, every: int = 2,
+                   title: str = "") -> Path:
+    """The fallback for a task without a pose: every observation dimension (top) and action
+    dimension (bottom) over the episode, a cursor moving along every `every`-th step."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.5, 3.6), dpi=80)
+    FigureCanvasAgg(fig)
+    ax_obs, ax_act = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+    steps = np.arange(len(observations))
+    shown = observations.reshape(len(observations), -1)[:, :12]  # at most 12 lines: a legible plot
+    for j in range(shown.shape[1]):
+        ax_obs.plot(steps, shown[:, j], lw=1, label=f"obs[{j}]")
+    ax_obs.legend(fontsize=6, ncol=4, loc="upper right")
+    ax_obs.set_ylabel("observation", fontsize=8)
+    for j in range(actions.shape[1]):
+        ax_act.step(np.arange(len(actions)), actions[:, j], lw=1, where="post", label=f"action[{j}]")
+    ax_act.set_ylabel("action", fontsize=8)
+    ax_act.set_xlabel("step", fontsize=8)
+    ax_obs.set_title(title, fontsize=9)
+    cursors = [ax.axvline(0, color="0.3", lw=1) for ax in (ax_obs, ax_act)]
+    fig.tight_layout()
+
+    def draw(k):
+        for cursor in cursors:
+            cursor.set_xdata([k * every, k * every])
+        return cursors
+
+    path = Path(path)
+    FuncAnimation(fig, draw, frames=max(1, -(-len(observations) // every))).save(path, writer=PillowWriter(fps=fps))
+    return path
+
+
 def render_run(run_dir, path, seed_index: int = 0, seed: int = 0) -> tuple[Path, float]:
-    """One deterministic episode of a run's policy as a GIF at `path`; returns (path, its return)."""
-    observations, total = play_episode(run_dir, seed_index, seed)
+    """One deterministic episode of a run's policy as a GIF at `path`: the cart and pole where
+    the task has a `POSE`, else its observation and action over time. Returns (path, its return)."""
+    observations, actions, total = play_episode(run_dir, seed_index, seed)
     cfg = run_dir_lib.load_config(Path(run_dir))
     title = f"{cfg.algo} on {cfg.env}, seed {cfg.seed + seed_index}: return {total:.0f}"
-    return save_gif(observations, cfg.env, path, title=title), total
+    if cfg.env in POSE:
+        return save_gif(observations, cfg.env, path, title=title), total
+    return save_trace_gif(observations, actions, path, title=title), total

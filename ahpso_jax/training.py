@@ -174,8 +174,9 @@ def device_wiring(mesh) -> DeviceWiring:
         lambda n: jax.lax.axis_index("seed") * n)
 
 
-def make_train(cfg, progress: Callable | None = None, env: envs.Env | None = None) -> Trainer:
-    """Build the pure training functions for `cfg` (on `env`, if given, instead of `cfg.env`'s).
+def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
+    """Build the pure training functions for `cfg`, on `env` if given (an `envs.Env`, a gymnax
+    `Environment` or `(Environment, params)`: `envs.as_env`) instead of `cfg.env`'s.
 
     `progress(segment, return_mean, env_steps)` is called from the host after
     every `progress_every(...)`-th segment (a PPO iteration, or an AHPSO-PPO
@@ -189,7 +190,7 @@ def make_train(cfg, progress: Callable | None = None, env: envs.Env | None = Non
     segments (their metrics are zeros): one compiled chunk program serves every
     chunk, and a run resumed from a checkpoint runs the very same calls.
     """
-    env = make_env(cfg) if env is None else env
+    env = make_env(cfg) if env is None else envs.as_env(env)
     algo = registry.get(cfg.algo)
     actor = algo.make_actor(env, cfg)
     n_iterations, steps_per_iteration = sizes(cfg)

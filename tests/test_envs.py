@@ -1,5 +1,7 @@
 """The environment API, and our MJX models against gymnax's and Brax's."""
 
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -204,3 +206,134 @@ def test_action_noise():
 def test_bad_perturbation_names_the_key(kw, match):
     with pytest.raises(ValueError, match=match):
         envs.make("cartpole", **kw)
+
+
+# ---- gymnax/<id>, a user's own gymnax Environment, and register ----
+
+@pytest.mark.parametrize("env_id", ["Acrobot-v1", "Pendulum-v1"])
+def test_gymnax_adapter_follows_gymnax_transition_and_owns_the_time_limit(env_id):
+    """The same start state as gymnax's reset_env with the reset key, the same transitions as its
+    step_env (both tasks are deterministic once reset), and the truncation at gymnax's own limit."""
+    import gymnax
+
+    gym_env, params = gymnax.make(env_id)
+    env = envs.make(f"gymnax/{env_id}")
+    assert env.max_episode_steps == params.max_steps_in_episode
+    assert envs.make(f"gymnax/{env_id}", max_episode_steps=9).max_episode_steps == 9
+    key = jax.random.PRNGKey(3)
+    state = env.reset(key)
+    g_obs, g_state = gym_env.reset_env(key, params)
+    np.testing.assert_array_equal(state.obs, g_obs)
+    if env.discrete:
+        actions = jnp.arange(12) % env.num_actions
+    else:
+        actions = jnp.linspace(-2.0, 2.0, 12)[:, None]
+        assert env.action_low == -2.0 and env.action_high == 2.0 and env.action_size == 1
+    for a in actions:
+        state, out = env.step(key, state, a)
+        g_obs, g_state, g_reward, g_terminated, _ = gym_env.step_env(key, g_state, a if env.discrete else a[0], params)
+        np.testing.assert_allclose(state.obs, g_obs, rtol=1e-6)
+        assert float(out.reward) == pytest.approx(float(g_reward)) and bool(out.terminated) == bool(g_terminated)
+    short = envs.make(f"gymnax/{env_id}", max_episode_steps=5)
+    state = short.reset(key)
+    for t in range(5):
+        state, out = short.step(key, state, actions[t])
+    assert bool(out.truncated) and not bool(out.terminated) and int(out.episode_length) == 5
+
+
+def _box_env(space):
+    """A user's own gymnax Environment: the observation is the action it was given; step noise
+    from gymnax's key is added to it (a stochastic transition)."""
+    from flax import struct
+    from gymnax.environments import environment, spaces
+
+    @struct.dataclass
+    class State(environment.EnvState):
+        x: jax.Array
+
+    @struct.dataclass
+    class Params(environment.EnvParams):
+        max_steps_in_episode: int = 20
+
+    class Echo(environment.Environment):
+        @property
+        def default_params(self):
+            return Params()
+
+        def reset_env(self, key, params):
+            return jnp.zeros((2, 1)), State(time=0, x=jnp.zeros(2))
+
+        def step_env(self, key, state, action, params):
+            x = jnp.reshape(action, (2,)).astype(jnp.float32) + 1e-3 * jax.random.normal(key, (2,))
+            return x.reshape(2, 1), State(time=state.time + 1, x=x), jnp.float32(0), jnp.bool_(False), {}
+
+        def action_space(self, params):
+            return space
+
+        def observation_space(self, params):
+            return spaces.Box(-10.0, 10.0, (2, 1))
+
+    return Echo()
+
+
+def test_users_gymnax_env_box_bounds_per_dimension_and_a_carried_step_key():
+    from gymnax.environments import spaces
+
+    env = envs.as_env(_box_env(spaces.Box(np.array([-1.0, -2.0]), np.array([1.0, 2.0]), (2,))))
+    assert env.obs_size == 2 and env.action_size == 2 and env.num_actions is None and env.max_episode_steps == 20
+    np.testing.assert_array_equal(env.action_low, [-1.0, -2.0])
+    np.testing.assert_array_equal(env.action_high, [1.0, 2.0])
+    key = jax.random.PRNGKey(0)
+    state = env.reset(key)
+    state, _ = env.step(key, state, jnp.array([5.0, 5.0]))  # clipped to each dimension's bound
+    np.testing.assert_allclose(state.obs, [1.0, 2.0], atol=1e-2)
+    after, _ = env.step(key, state, jnp.array([0.0, 0.0]))
+    again, _ = env.step(key, after, jnp.array([0.0, 0.0]))
+    assert not np.array_equal(after.obs, again.obs)  # a fresh draw each step, not the same key
+    replay = env.step(key, env.step(key, env.reset(key), jnp.array([5.0, 5.0]))[0], jnp.zeros(2))[0]
+    np.testing.assert_array_equal(replay.obs, after.obs)  # an episode is a function of its reset key
+
+
+def test_what_the_gymnax_adapter_cannot_serve_is_refused_in_one_line():
+    from gymnax.environments import spaces
+
+    with pytest.raises(ValueError, match=r"its action space is a Tuple; only Discrete and Box") as err:
+        envs.as_env(_box_env(spaces.Tuple([spaces.Discrete(2), spaces.Discrete(2)])))
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="MNISTBandit-bsuite' cannot be used: it downloads MNIST"):
+        envs.make("gymnax/MNISTBandit-bsuite")
+    with pytest.raises(ValueError, match="'gymnax/Acrobot' is not a gymnax environment; valid: gymnax/CartPole-v1"):
+        envs.make("gymnax/Acrobot")
+    with pytest.raises(ValueError, match="has no pole to scale"):
+        envs.make("gymnax/Acrobot-v1", pole_mass_scale=2.0)
+    with pytest.raises(TypeError, match="expected an envs.Env"):
+        envs.as_env("cartpole")
+
+
+def _docs_example() -> str:
+    text = (Path(__file__).parents[1] / "docs" / "extending.md").read_text()
+    section = text[text.index("### Your own, from Python"):]
+    return section[section.index("```python\n") + len("```python\n"):section.index("```\n", section.index("```python"))]
+
+
+@pytest.mark.timeout(300)
+def test_the_docs_own_environment_example_learns_and_registers(tmp_path, capsys):
+    """docs/extending.md's hand-written env, run as written: PPO brings the point to 0 (a random
+    policy scores about -25; the best about -1), and env=point then works for the CLI."""
+    from ahpso_jax import train
+
+    scope = {}
+    exec(compile(_docs_example(), "docs/extending.md", "exec"), scope)
+    final = np.asarray(scope["final"]).mean(axis=1)
+    assert (final > -5).all(), final
+    out = capsys.readouterr().out
+    assert "final return per seed" in out
+    assert "point" in envs.names()
+    run = tmp_path / "point-run"
+    assert train.main(["env=point", "algo=ppo", "total_timesteps=2048", "progress=false", f"run_dir={run}"]) == 0
+    import ahpso_jax
+
+    action = ahpso_jax.load_policy(run)(np.array([0.5], np.float32))
+    assert action.shape == (1,) and -1.0 <= float(action[0]) <= 1.0
+    with pytest.raises(ValueError, match="cannot be an env name"):
+        envs.register("cartpole", scope["point"])

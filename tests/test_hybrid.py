@@ -3,6 +3,7 @@ swarm method, and honest env-step accounting."""
 
 import csv
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -49,8 +50,7 @@ def test_swarm_off_is_bit_identical_to_ppo():
     _, (h_state, h_metrics, h_final) = run(["algo=ahpso_ppo", "swarm.iterations=0", "seed=1"])
     for k, v in ppo_metrics.items():
         np.testing.assert_array_equal(v, h_metrics[k], err_msg=k)
-    for a, b in zip(jax.tree.leaves(ppo_state.params), jax.tree.leaves(h_state.ppo.params)):
-        np.testing.assert_array_equal(a, b)
+    chex.assert_trees_all_equal(ppo_state.params, h_state.ppo.params)  # structure and every bit
     np.testing.assert_array_equal(ppo_final, h_final)
     assert (h_metrics["env_steps_swarm_phase"] == 0).all()
 
@@ -159,8 +159,7 @@ def test_a_phase_changes_the_actor_and_with_the_update_the_critic_only(critic_up
         results.append(state)
     on, off = results
     for name in ("opt_state", "env_state", "key"):
-        for a, b in zip(jax.tree.leaves(getattr(on.ppo, name)), jax.tree.leaves(getattr(off.ppo, name))):
-            np.testing.assert_array_equal(a, b, err_msg=name)
+        chex.assert_trees_all_equal(getattr(on.ppo, name), getattr(off.ppo, name))
     critic_on, critic_off = (ravel_pytree(s.ppo.params["critic"])[0] for s in (on, off))
     assert np.array_equal(critic_on, critic_off) != critic_update
     assert not np.array_equal(ravel_pytree(on.ppo.params["actor"])[0], ravel_pytree(off.ppo.params["actor"])[0])
@@ -391,11 +390,9 @@ def test_skip_above_runs_no_phase_while_ppos_return_is_above_it():
     skipped, ppo_metrics, skipped_phase = cycle_with("swarm.skip_above=0.0")  # every return is >= 0: skip
     ran, _, ran_phase = cycle_with("swarm.skip_above=1000.0")  # above any return here: run
     assert np.isfinite(np.asarray(ppo_metrics["return_mean"])).any()
-    for a, b in zip(jax.tree.leaves(skipped.ppo.params), jax.tree.leaves(off.ppo.params)):
-        np.testing.assert_array_equal(a, b)
+    chex.assert_trees_all_equal(skipped.ppo.params, off.ppo.params)
     assert np.isnan(float(skipped_phase["swarm_gain"])) and int(skipped_phase["env_steps_swarm_phase"]) == 0
-    for a, b in zip(jax.tree.leaves(ran.ppo.params), jax.tree.leaves(on.ppo.params)):
-        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
+    chex.assert_trees_all_close(ran.ppo.params, on.ppo.params, rtol=1e-6, atol=1e-7)
     assert int(ran_phase["env_steps_swarm_phase"]) == int(on_phase["env_steps_swarm_phase"]) > 0
 
 

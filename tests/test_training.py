@@ -56,6 +56,21 @@ def test_mjx_envs_train_as_one_program(name):
     assert ((np.asarray(final) >= 0) & (np.asarray(final) <= 50)).all()
 
 
+@pytest.mark.parametrize("name, algo", [("gymnax/Acrobot-v1", "ahpso_ppo"), ("gymnax/Pendulum-v1", "ddpg"),
+                                        ("gymnax/Breakout-MinAtar", "ppo")])
+def test_gymnax_envs_train_as_one_program(name, algo):
+    """Discrete and Box action spaces, and a 10x10x4 image observation (flattened), for each algorithm."""
+    cfg = config.load([f"algo={algo}", f"env={name}", "total_timesteps=2048", "ppo.num_envs=8", "ppo.num_steps=16",
+                       "eval_episodes=2", "max_episode_steps=40", "num_seeds=2", "swarm.interval=2",
+                       "swarm.iterations=2", "swarm.num_particles=4", "ddpg.warmup_steps=256", "ddpg.num_envs=8"])
+    trainer = training.make_train(cfg)
+    _, metrics, final = jax.jit(trainer.train)(training.seed_keys(cfg))
+    assert len(trainer.traces) == 1
+    assert np.isfinite(np.asarray(metrics["return_mean"])[np.asarray(metrics["episodes"]) > 0]).all()
+    assert metrics["return_mean"].shape == (trainer.num_iterations, 2) and final.shape == (2, 2)
+    assert np.isfinite(np.asarray(final)).all()
+
+
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo"])
 def test_eval_every_scores_the_actor_on_shared_fresh_episodes(algo):
     """`eval_every`: a deterministic evaluation every N PPO iterations and at the end (NaN between),

@@ -1,17 +1,72 @@
-"""Environments by name: `make(name, **overrides) -> Env`."""
+"""Environments by name: `make(name, **overrides) -> Env`.
+
+Names: the built-in tasks (`BUILTIN`), `gymnax/<id>` for any gymnax
+environment (`gymnax_env.py`), and whatever a user has added with
+`register(name, make_fn)`. `check_name(name)` says, in one line, why a name is
+not one of them.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Callable
+
+from ahpso_jax.envs import gymnax_env
 from ahpso_jax.envs.core import Env, EnvState, StepOutput, with_noise
 from ahpso_jax.envs.gymnax_cartpole import make_cartpole
+from ahpso_jax.envs.gymnax_env import from_gymnax
 from ahpso_jax.envs.mjx_envs import make_cartpole_mjx, make_inverted_pendulum
+from ahpso_jax.errors import ConfigError
 
-_MAKERS = {
+# built-in makers take max_episode_steps and the pole's scales (robustness evaluation)
+BUILTIN = {
     "cartpole": make_cartpole,
     "cartpole_mjx": make_cartpole_mjx,
     "inverted_pendulum": make_inverted_pendulum,
 }
-ENV_NAMES = tuple(_MAKERS)
+ENV_NAMES = tuple(BUILTIN)
+_REGISTERED: dict[str, Callable[[], Env]] = {}  # register(): a user's own
+
+
+def register(name: str, make_fn: Callable[[], Env]) -> None:
+    """Make `make_fn() -> Env` available as `env=<name>` (the CLI's `train.main` in the same
+    process, `config.load`, `envs.make`). Its time limit is the Env's `max_episode_steps`, which
+    the `max_episode_steps=` key overrides; nothing else is asked of it."""
+    if not isinstance(name, str) or not name or "=" in name or name.startswith(gymnax_env.PREFIX) or name in BUILTIN:
+        raise ValueError(f"register: {name!r} cannot be an env name (empty, has '=', starts with "
+                         f"{gymnax_env.PREFIX!r} or is built in: {', '.join(BUILTIN)})")
+    if not callable(make_fn):
+        raise ValueError(f"register({name!r}, ...): make_fn must be a callable returning an envs.Env")
+    _REGISTERED[name] = make_fn
+
+
+def names() -> list[str]:
+    """Every name `make` takes, with `gymnax/<id>` for gymnax's."""
+    return [*BUILTIN, *_REGISTERED, f"{gymnax_env.PREFIX}<id>"]
+
+
+def check_name(name: str) -> None:
+    """ConfigError, one line, unless `make(name)` can build it (gymnax ids are checked against
+    gymnax's registry)."""
+    if name in BUILTIN or name in _REGISTERED:
+        return
+    if name.startswith(gymnax_env.PREFIX):
+        gymnax_env.check_id(name[len(gymnax_env.PREFIX):])
+        return
+    raise ConfigError(f"env={name!r} is not an environment; valid: {', '.join(names())}")
+
+
+def as_env(env) -> Env:
+    """`env` as an `Env`: an `Env` as it is; a gymnax `Environment`, or an `(Environment, params)`
+    pair, through `from_gymnax`."""
+    if isinstance(env, Env):
+        return env
+    if isinstance(env, tuple) and len(env) == 2 and hasattr(env[0], "step_env"):
+        return from_gymnax(*env)
+    if hasattr(env, "step_env") and hasattr(env, "reset_env"):
+        return from_gymnax(env)
+    raise TypeError(f"env: expected an envs.Env, a gymnax Environment or (Environment, params); got "
+                    f"{type(env).__name__}")
 
 
 def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float = 1.0,
@@ -19,25 +74,40 @@ def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float
     """Build an environment. The defaults are the task as trained on; the rest perturb it
     (robustness evaluation, experiments/reproduce.py):
 
-    - `max_episode_steps`: the time limit (None: 500);
-    - `pole_mass_scale`, `pole_length_scale`: the pole's mass and length times this factor; the
-      pole is a uniform rod, so its centre of mass moves with its length and its inertia
-      scales as mass x length^2. The cart, forces and termination tests stay as they are;
+    - `max_episode_steps`: the time limit (None: the env's own; 500 for the built-in tasks);
+    - `pole_mass_scale`, `pole_length_scale` (built-in tasks only): the pole's mass and length
+      times this factor; the pole is a uniform rod, so its centre of mass moves with its length
+      and its inertia scales as mass x length^2. The cart, forces and termination tests stay;
     - `obs_noise`, `action_noise`: sensor and actuator noise (`core.with_noise`).
     """
-    if name not in _MAKERS:
-        raise ValueError(f"unknown env {name!r}; valid: {', '.join(ENV_NAMES)}")
+    check_name(name)
     for key, value in (("pole_mass_scale", pole_mass_scale), ("pole_length_scale", pole_length_scale)):
         if not value > 0:
             raise ValueError(f"{key}={value!r}: must be > 0")
     for key, value in (("obs_noise", obs_noise), ("action_noise", action_noise)):
         if not value >= 0:
             raise ValueError(f"{key}={value!r}: must be >= 0")
-    kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
-    env = _MAKERS[name](pole_mass_scale=pole_mass_scale, pole_length_scale=pole_length_scale, **kwargs)
+    if max_episode_steps is not None and max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps={max_episode_steps!r}: must be >= 1")
+    scaled = (pole_mass_scale, pole_length_scale) != (1.0, 1.0)
+    if name in BUILTIN:
+        kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
+        env = BUILTIN[name](pole_mass_scale=pole_mass_scale, pole_length_scale=pole_length_scale, **kwargs)
+    elif name.startswith(gymnax_env.PREFIX):
+        env = gymnax_env.make_gymnax(name[len(gymnax_env.PREFIX):], max_episode_steps, pole_mass_scale,
+                                     pole_length_scale)
+    else:
+        if scaled:
+            raise ValueError(f"env={name!r} is a registered env: it has no pole to scale")
+        env = _REGISTERED[name]()
+        if not isinstance(env, Env):
+            raise TypeError(f"env={name!r}: its make_fn returned a {type(env).__name__}, not an envs.Env")
+        if max_episode_steps is not None:
+            env = dataclasses.replace(env, max_episode_steps=max_episode_steps)
     if env.discrete and action_noise > 1:
         raise ValueError(f"action_noise={action_noise!r}: on the discrete {name} it is a probability, in [0, 1]")
     return with_noise(env, obs_noise, action_noise)
 
 
-__all__ = ["Env", "EnvState", "StepOutput", "ENV_NAMES", "make", "with_noise"]
+__all__ = ["Env", "EnvState", "StepOutput", "BUILTIN", "ENV_NAMES", "as_env", "check_name", "from_gymnax", "make", "names",
+           "register", "with_noise"]

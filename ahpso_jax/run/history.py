@@ -103,9 +103,7 @@ class History:
         if "return_mean" not in self.metrics:
             return None
         returns = np.abs(self.metrics["return_mean"][:last])
-        with np.errstate(all="ignore"):
-            scale = np.fmax(np.nanmax(np.where(np.isfinite(returns), returns, np.nan), axis=0), 1.0) ** 2
-        scale = np.where(np.isfinite(scale), scale, 1.0)  # no episode ended yet
+        scale = np.maximum(np.where(np.isfinite(returns), returns, 0.0).max(axis=0), 1.0) ** 2  # none ended: 1
         for i in range(first, last):
             for name in names:
                 if name in self.metrics:

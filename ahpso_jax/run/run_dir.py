@@ -43,7 +43,7 @@ CONFIG_FILE = "config.yaml"
 def default_run_dir(cfg) -> Path:
     """`runs/<env>-<algo>-<time>-s<seed>-<4 random hex>`: launches in the same second (a loop over seeds
     with `&`) get different names."""
-    return Path("runs") / f"{cfg.env}-{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}-s{cfg.seed}-{os.urandom(2).hex()}"
+    return Path("runs") / f"{cfg.env.replace('/', '-')}-{cfg.algo}-{time.strftime('%Y%m%d-%H%M%S')}-s{cfg.seed}-{os.urandom(2).hex()}"
 
 
 def check_target(run_dir: Path) -> None:
