@@ -234,6 +234,7 @@ class DistributedConfig:
 class Config:
     preset: Optional[str] = None  # configs/presets/<preset>.yaml, applied over the env's defaults
     env: str = "cartpole"
+    env_backend: str = "mjx"  # env=brax/<name>: Brax's physics pipeline (mjx | generalized | positional | spring)
     algo: str = "ahpso_ppo"
     seed: int = 0
     num_seeds: int = 1
@@ -338,7 +339,7 @@ def load(overrides: list[str] | None = None) -> DictConfig:
         merged_cli = OmegaConf.merge(schema, cli)  # checks keys and types before env lookup
         preset = _preset(merged_cli.preset)
         env = OmegaConf.merge(schema, preset, cli).env
-        envs.check_name(env)
+        envs.check_name(env, OmegaConf.merge(schema, preset, cli).env_backend)
         cfg = OmegaConf.merge(schema, _env_defaults(env), preset, cli)
     except OmegaConfBaseException as err:
         raise ConfigError(_one_line(err)) from None
@@ -356,7 +357,7 @@ def _group_class(name: str):
 
 def _check_run(cfg) -> None:
     """The top-level keys."""
-    envs.check_name(cfg.env)
+    envs.check_name(cfg.env, cfg.env_backend)
     registry.get(cfg.algo)
     _require(cfg.num_seeds >= 1, f"num_seeds={cfg.num_seeds} must be >= 1")
     _require(cfg.seed >= 0, f"seed={cfg.seed} must be >= 0")

@@ -8,7 +8,6 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from ahpso_jax import envs
 from ahpso_jax.algos import networks
 from ahpso_jax.algos.evaluation import make_evaluate
 from ahpso_jax.run import run_dir as run_dir_lib
@@ -23,14 +22,14 @@ def _load(run_dir: Path):
 def evaluate_run(run_dir, episodes: int = 32, seed: int = 0, **env_options) -> np.ndarray:
     """Deterministic returns [seeds, episodes] of each seed's saved actor.
 
-    The env is the run's, built with `envs.make(cfg.env, max_episode_steps=..., **env_options)`
+    The env is the run's, built with `training.make_env(cfg, **env_options)`
     (e.g. `pole_mass_scale=2.0` or `obs_noise=0.05`). Every seed plays the same `episodes`
     start states (and noise), drawn from `seed`, so seeds and runs are compared on the same
     episodes. One compiled program for all seeds, sharded over the host devices as training is.
     """
     run_dir = Path(run_dir)
     cfg, params = _load(run_dir)
-    env = envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps, **env_options)
+    env = make_env(cfg, **env_options)
     evaluate = make_evaluate(env, make_policy_actor(env, cfg), deterministic=True)
     key = jax.random.PRNGKey(seed)
     params = shard_seeds(params)

@@ -91,8 +91,9 @@ def make_policy_actor(env, cfg):
     return registry.get(cfg.algo).make_actor(env, cfg)
 
 
-def make_env(cfg) -> envs.Env:
-    return envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps)
+def make_env(cfg, **env_options) -> envs.Env:
+    """The run's environment (`env_options`: `envs.make`'s perturbations, for evaluation)."""
+    return envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps, backend=cfg.env_backend, **env_options)
 
 
 def map_seeds(f: Callable, xs):

@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import cli_env, run_cli
@@ -234,3 +235,21 @@ def test_a_claimed_run_dir_sends_the_next_run_beside_it(tmp_path, capsys):
     for d in (first, second):
         assert (d / "INCOMPLETE").read_text().startswith(f"running: pid {os.getpid()}")
         assert (d / "config.yaml").exists()
+
+
+def test_a_zero_size_leaf_is_checkpointed_and_restored(tmp_path):
+    """A Brax state has arrays of size 0 (no contacts), which orbax refuses to write."""
+    from ahpso_jax.run.checkpoint import Checkpoints
+
+    leaves = [np.arange(3, dtype=np.float32), np.zeros((0, 4), np.float32), np.ones((2,), np.int32)]
+    history = {"metrics": {"return_mean": np.ones((2, 1))}, "segment_times": np.zeros(2)}
+    saved = Checkpoints(tmp_path / "checkpoints", keep=2, fingerprint="f")
+    saved.save(1, leaves, history)
+    saved.close()
+    restored = Checkpoints(tmp_path / "checkpoints", keep=2, fingerprint="f")
+    step, got, _ = restored.restore_latest(leaves)
+    restored.close()
+    assert step == 1 and [x.shape for x in got] == [(3,), (0, 4), (2,)]
+    for want, have in zip(leaves, got, strict=True):
+        np.testing.assert_array_equal(want, have)
+        assert want.dtype == have.dtype

@@ -337,3 +337,66 @@ def test_the_docs_own_environment_example_learns_and_registers(tmp_path, capsys)
     assert action.shape == (1,) and -1.0 <= float(action[0]) <= 1.0
     with pytest.raises(ValueError, match="cannot be an env name"):
         envs.register("cartpole", scope["point"])
+
+
+# ---- brax/<name> ----
+
+def test_brax_adapter_follows_brax_and_owns_the_time_limit():
+    """brax/inverted_pendulum on its MJX pipeline: the same start and transitions as Brax's own
+    env, its `done` as the termination, our 1000-step limit, and a pool of reset states."""
+    from brax import envs as brax_envs
+
+    env = envs.make("brax/inverted_pendulum")
+    assert (env.obs_size, env.action_size, env.num_actions, env.max_episode_steps) == (4, 1, None, 1000)
+    assert env.reset_pool and envs.make("brax/inverted_pendulum", max_episode_steps=30).max_episode_steps == 30
+    theirs = brax_envs.get_environment("inverted_pendulum", backend="mjx")
+    key = jax.random.PRNGKey(1)
+    ours_state, their_state = jax.jit(env.reset)(key), jax.jit(theirs.reset)(key)
+    np.testing.assert_array_equal(ours_state.obs, their_state.obs)
+    step, their_step = jax.jit(env.step), jax.jit(theirs.step)
+    for t in range(40):  # a constant push: the pole falls, and the episode terminates
+        action = jnp.array([0.5])
+        ours_state, out = step(key, ours_state, action)
+        their_state = their_step(their_state, action)
+        np.testing.assert_allclose(out.final_obs, their_state.obs, rtol=1e-5, atol=1e-6)
+        assert bool(out.terminated) == bool(their_state.done)
+        if bool(out.terminated):
+            break
+    assert bool(out.terminated) and t < 39
+
+
+def test_brax_names_and_backends_are_checked_in_one_line():
+    with pytest.raises(ValueError, match="'brax/pendulum' is not a Brax environment; valid: brax/ant"):
+        envs.make("brax/pendulum")
+    with pytest.raises(ValueError, match="env_backend='warp' is not a Brax backend; valid: mjx, generalized"):
+        envs.make("brax/inverted_pendulum", backend="warp")
+    from ahpso_jax import config
+
+    with pytest.raises(ValueError, match="env_backend='x' is not a Brax backend"):
+        config.load(["env=brax/reacher", "env_backend=x"])
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+def test_a_reset_pool_env_trains(algo):
+    """The pooled-reset rollout (Brax's path) on a small env whose episodes end every few steps."""
+    import dataclasses
+
+    from ahpso_jax import config, training
+
+    def core_reset(key):
+        x = jax.random.uniform(key, (), minval=-0.5, maxval=0.5)
+        return x, x[None]
+
+    def core_step(x, action):
+        x = x + 0.5 * action[0]
+        return x, x[None], -jnp.abs(x), jnp.abs(x) > 1.0
+
+    env = envs.Env(name="line", obs_size=1, action_size=1, num_actions=None, action_low=-1.0, action_high=1.0,
+                   max_episode_steps=8, core_reset=core_reset, core_step=core_step)
+    env = dataclasses.replace(env, reset_pool=True)
+    cfg = config.load([f"algo={algo}", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=32", "eval_episodes=2",
+                       "ddpg.warmup_steps=128", "ddpg.num_envs=8", "ddpg.batch_size=16"])
+    _, metrics, final = jax.jit(training.make_train(cfg, env=env).train)(training.seed_keys(cfg))
+    episodes = np.asarray(metrics["episodes"])
+    assert (episodes > 8).all()  # several episodes an env an iteration: the pool was used for each reset
+    assert np.isfinite(np.asarray(metrics["return_mean"])).all() and np.isfinite(np.asarray(final)).all()

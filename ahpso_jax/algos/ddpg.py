@@ -206,8 +206,9 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
                               target_critic=polyak(state.target_critic, pc, d.tau))
         return state, (c_loss, a_loss, q_mean)
 
-    def vector_step(state: DDPGState, xs):
+    def vector_step(state: DDPGState, xs, pool):
         noise, random_action, explore, reset, u_sample = xs
+        reset = pool if reset is None else reset
         obs = state.env_state.obs
         a = actor.apply(state.actor, obs, method=DDPGActor.unit)
         a = jnp.clip(a + d.noise * noise, -1.0, 1.0)
@@ -245,9 +246,10 @@ def make_ddpg(env: Env, cfg, num_iterations: int):
         explore = jax.random.uniform(jax.random.fold_in(k_random, 1), (vector_steps, d.num_envs)) < d.random_action_prob
         xs = (jax.random.normal(k_noise, shape),
               jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0), explore,
-              jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (vector_steps, d.num_envs))),
+              None if env.reset_pool else jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (vector_steps, d.num_envs))),
               jax.random.uniform(k_sample, (vector_steps, d.updates_per_step, d.batch_size)))
-        state, (losses, episodes, return_sum) = jax.lax.scan(vector_step, state.replace(key=key), xs)
+        pool = jax.vmap(env.reset)(jax.random.split(k_reset, d.num_envs)) if env.reset_pool else None  # core.Env
+        state, (losses, episodes, return_sum) = jax.lax.scan(lambda s, x: vector_step(s, x, pool), state.replace(key=key), xs)
         c_loss, a_loss, q_mean = losses
         n = episodes.sum()
         metrics = {

@@ -167,10 +167,15 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         """
         k_noise, k_reset = jax.random.split(key)
         noise = networks.action_noise(k_noise, (p.num_steps, p.num_envs), out_size, discrete)
-        resets = jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (p.num_steps, p.num_envs)))
+        if env.reset_pool:  # a large state: one start state per env for the rollout (core.Env)
+            pool = jax.vmap(env.reset)(jax.random.split(k_reset, p.num_envs))
+            xs, with_reset = noise, lambda noise: (noise, pool)
+        else:
+            xs = (noise, jax.vmap(jax.vmap(env.reset))(jax.random.split(k_reset, (p.num_steps, p.num_envs))))
+            with_reset = lambda xs: xs  # noqa: E731
 
         def step(env_state, xs):
-            noise, reset = xs
+            noise, reset = with_reset(xs)
             obs = env_state.obs
             out = actor.apply(actor_params, obs)
             action = networks.sample_with_noise(noise, out, discrete)
@@ -179,7 +184,7 @@ def make_ppo(env: Env, cfg, num_iterations: int):
             # Only what the update needs leaves the loop: each stacked output costs a copy per step.
             return env_state, (obs, action, logp, so.reward, so.terminated, so.done, so.final_obs, so.episode_return)
 
-        return packed_scan.scan(step, env_state, (noise, resets))
+        return packed_scan.scan(step, env_state, xs)
 
     def update_epoch(carry, perm):
         flat, opt_state, batch, unravel_like = carry

@@ -1,7 +1,8 @@
 """Environments by name: `make(name, **overrides) -> Env`.
 
 Names: the built-in tasks (`BUILTIN`), `gymnax/<id>` for any gymnax
-environment (`gymnax_env.py`), and whatever a user has added with
+environment (`gymnax_env.py`), `brax/<name>` for Brax's tasks on a chosen
+physics backend (`brax_env.py`), and whatever a user has added with
 `register(name, make_fn)`. `check_name(name)` says, in one line, why a name is
 not one of them.
 """
@@ -11,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-from ahpso_jax.envs import gymnax_env
+from ahpso_jax.envs import brax_env, gymnax_env
 from ahpso_jax.envs.core import Env, EnvState, StepOutput, with_noise
 from ahpso_jax.envs.gymnax_cartpole import make_cartpole
 from ahpso_jax.envs.gymnax_env import from_gymnax
@@ -32,9 +33,10 @@ def register(name: str, make_fn: Callable[[], Env]) -> None:
     """Make `make_fn() -> Env` available as `env=<name>` (the CLI's `train.main` in the same
     process, `config.load`, `envs.make`). Its time limit is the Env's `max_episode_steps`, which
     the `max_episode_steps=` key overrides; nothing else is asked of it."""
-    if not isinstance(name, str) or not name or "=" in name or name.startswith(gymnax_env.PREFIX) or name in BUILTIN:
+    prefixes = (gymnax_env.PREFIX, brax_env.PREFIX)
+    if not isinstance(name, str) or not name or "=" in name or name.startswith(prefixes) or name in BUILTIN:
         raise ValueError(f"register: {name!r} cannot be an env name (empty, has '=', starts with "
-                         f"{gymnax_env.PREFIX!r} or is built in: {', '.join(BUILTIN)})")
+                         f"{' or '.join(map(repr, prefixes))}, or is built in: {', '.join(BUILTIN)})")
     if not callable(make_fn):
         raise ValueError(f"register({name!r}, ...): make_fn must be a callable returning an envs.Env")
     _REGISTERED[name] = make_fn
@@ -42,16 +44,19 @@ def register(name: str, make_fn: Callable[[], Env]) -> None:
 
 def names() -> list[str]:
     """Every name `make` takes, with `gymnax/<id>` for gymnax's."""
-    return [*BUILTIN, *_REGISTERED, f"{gymnax_env.PREFIX}<id>"]
+    return [*BUILTIN, *_REGISTERED, f"{gymnax_env.PREFIX}<id>", f"{brax_env.PREFIX}<name>"]
 
 
-def check_name(name: str) -> None:
-    """ConfigError, one line, unless `make(name)` can build it (gymnax ids are checked against
-    gymnax's registry)."""
+def check_name(name: str, backend: str = "mjx") -> None:
+    """ConfigError, one line, unless `make(name, backend=backend)` can build it (gymnax ids and
+    Brax names are checked against their libraries' registries)."""
     if name in BUILTIN or name in _REGISTERED:
         return
     if name.startswith(gymnax_env.PREFIX):
         gymnax_env.check_id(name[len(gymnax_env.PREFIX):])
+        return
+    if name.startswith(brax_env.PREFIX):
+        brax_env.check(name, backend)
         return
     raise ConfigError(f"env={name!r} is not an environment; valid: {', '.join(names())}")
 
@@ -70,7 +75,8 @@ def as_env(env) -> Env:
 
 
 def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float = 1.0,
-         pole_length_scale: float = 1.0, obs_noise: float = 0.0, action_noise: float = 0.0) -> Env:
+         pole_length_scale: float = 1.0, obs_noise: float = 0.0, action_noise: float = 0.0,
+         backend: str = "mjx") -> Env:
     """Build an environment. The defaults are the task as trained on; the rest perturb it
     (robustness evaluation, experiments/reproduce.py):
 
@@ -78,9 +84,10 @@ def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float
     - `pole_mass_scale`, `pole_length_scale` (built-in tasks only): the pole's mass and length
       times this factor; the pole is a uniform rod, so its centre of mass moves with its length
       and its inertia scales as mass x length^2. The cart, forces and termination tests stay;
-    - `obs_noise`, `action_noise`: sensor and actuator noise (`core.with_noise`).
+    - `obs_noise`, `action_noise`: sensor and actuator noise (`core.with_noise`);
+    - `backend`: Brax's physics pipeline for `brax/<name>` (`brax_env.BACKENDS`).
     """
-    check_name(name)
+    check_name(name, backend)
     for key, value in (("pole_mass_scale", pole_mass_scale), ("pole_length_scale", pole_length_scale)):
         if not value > 0:
             raise ValueError(f"{key}={value!r}: must be > 0")
@@ -96,6 +103,10 @@ def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float
     elif name.startswith(gymnax_env.PREFIX):
         env = gymnax_env.make_gymnax(name[len(gymnax_env.PREFIX):], max_episode_steps, pole_mass_scale,
                                      pole_length_scale)
+    elif name.startswith(brax_env.PREFIX):
+        if scaled:
+            raise ValueError(f"env={name!r} is a Brax task: it has no pole to scale here")
+        env = brax_env.make_brax(name, backend, max_episode_steps)
     else:
         if scaled:
             raise ValueError(f"env={name!r} is a registered env: it has no pole to scale")

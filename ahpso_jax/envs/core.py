@@ -54,19 +54,25 @@ class Env:
 
     `num_actions` is set for discrete action spaces (actions are int32 in
     [0, num_actions)); for continuous ones it is None and actions are float
-    vectors of `action_size` in [action_low, action_high] (the env's own units;
-    `step` clips to the bounds).
+    vectors of `action_size` in [action_low, action_high] (the env's own units,
+    a scalar or one bound per dimension; `step` clips to the bounds).
+
+    `reset_pool`: the state is large (Brax's), so a rollout draws one start
+    state per env and reuses it for every episode that env begins within the
+    rollout, instead of one fresh start state per env per step (`ppo.rollout`,
+    `ddpg`).
     """
 
     name: str
     obs_size: int
     action_size: int
     num_actions: int | None
-    action_low: float
-    action_high: float
+    action_low: Any  # float, or an array [action_size]
+    action_high: Any
     max_episode_steps: int
     core_reset: Callable[[jax.Array], tuple[Any, jax.Array]]
     core_step: Callable[[Any, jax.Array], tuple[Any, jax.Array, jax.Array, jax.Array]]
+    reset_pool: bool = False
 
     @property
     def discrete(self) -> bool:

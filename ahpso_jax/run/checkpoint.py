@@ -109,7 +109,10 @@ class Checkpoints:
 
     def save(self, segments_done: int, leaves: list, history_state: dict) -> None:
         meta = {"segments_done": segments_done, "fingerprint": self.fingerprint, "leaves": _layout(leaves)}
-        state = {"carry": {f"{i:04d}": x for i, x in enumerate(leaves)}, "history": history_state}
+        # orbax refuses arrays of size 0 (a Brax state has some): one element stands in, and the
+        # layout in `meta` gives the real shape back on restore
+        state = {"carry": {f"{i:04d}": x if np.size(x) else np.zeros((1,), np.asarray(x).dtype)
+                           for i, x in enumerate(leaves)}, "history": history_state}
         self.settle()
         self._saving = segments_done
         self._manager.save(segments_done, args=ocp.args.Composite(
@@ -140,7 +143,8 @@ class Checkpoints:
                 if meta.get("leaves") != layout or meta.get("segments_done") != step:
                     raise ValueError("its arrays do not match this run's")
                 state = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore())).state
-                leaves = [np.asarray(state["carry"][f"{i:04d}"]) for i in range(len(layout))]
+                leaves = [np.asarray(state["carry"][f"{i:04d}"]) if np.prod(shape) else np.zeros(shape, dtype)
+                          for i, (shape, dtype) in enumerate(layout)]
                 if _layout(leaves) != layout:
                     raise ValueError("its arrays do not match its record")
                 found = step, leaves, state["history"]
