@@ -168,7 +168,7 @@ class DDPGConfig:
     # 16 envs x 4 updates per vector step: one update per 4 transitions. Updates are DDPG's
     # whole cost on CPU (compute-bound small matmuls), so this, a batch of 64 and a faster
     # target (tau 0.02, lr 3e-3) were chosen on the pendulum, on seeds 0-2, over one update
-    # per transition at batch 128 (4.9 s to 450 then; the sweep is not in the repo).
+    # per transition at batch 128 (that sweep is not in the repo; docs/results.md compares DDPG).
     num_envs: int = 16
     updates_per_step: int = 4  # gradient updates per vector step of num_envs envs
     batch_size: int = 64
@@ -239,7 +239,7 @@ class Config:
     seed: int = 0
     num_seeds: int = 1
     # each seed's numbers independent of the seeds beside it and the device count (seeds run one
-    # after another on a device); off: seeds vmapped; on cost 19-38% at 8 seeds (docs/architecture.md, "A seed is a seed")
+    # after another on a device); off: seeds vmapped; its cost: docs/architecture.md, "A seed is a seed"
     deterministic_batching: bool = False
     total_timesteps: int = 500_000  # env steps of the learner's own rollouts, per seed
     max_episode_steps: Optional[int] = None  # None: the env's default (500)

@@ -8,10 +8,8 @@ one device left the second core idle: 5.8x one seed's wall-clock; sharded, 2.7x;
 
 One thread when unsharded. XLA:CPU runs a program's independent operations (the actor's and
 the critic's, say) side by side on its intra-op thread pool. At our sizes (matmuls of 128 x 64)
-handing each one to another core costs more than it saves: one seed of our default CartPole
-run (`algo=ahpso_ppo`) trained in ~2.0 s with a pool of one thread against ~3.3 s with two,
-PureJaxRL's CartPole work in ~2.6 s against ~2.7-2.8 s (2 cores, jax 0.10.2,
-`experiments/bench_cpu_threads.py`). The pool's size is read from `PJRT_NPROC` when JAX creates its CPU
+handing each one to another core costs more than it saves (`experiments/bench_cpu_threads.py`,
+its results in docs/performance.md). The pool's size is read from `PJRT_NPROC` when JAX creates its CPU
 backend. So a run whose rows (seeds x sweep settings) no device count above one divides gets
 one device and `PJRT_NPROC=1`; the sharded runs keep the whole pool, which measured no slower.
 

@@ -38,10 +38,10 @@ from ahpso_jax.algos.evaluation import make_evaluate
 
 
 PROGRESS_REPORTS = 256  # at most, a run; a run sharded over devices: SHARDED_PROGRESS_REPORTS
-SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices, a synchronisation of ~5 ms
-# A report is a host callback between the device's work, ~0.5-1 ms on this CPU (~0.1 ms with
-# nothing around it): a short run reports once per STEPS_PER_REPORT env steps a row, and at least
-# MIN_PROGRESS_REPORTS times. PureJaxRL's 5e5-step CartPole (~2.2 s): 326 reports cost 0.15-0.2 s, 61 0.07 s.
+SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices: a synchronisation of them all
+# A report is a host callback between the device's work (its cost: docs/performance.md, progress
+# reports): a short run reports once per STEPS_PER_REPORT env steps a row, and at least
+# MIN_PROGRESS_REPORTS times.
 STEPS_PER_REPORT = 16384
 EVAL_KEY = 0xE7A1  # `eval_every`'s start states: fold_in(PRNGKey(EVAL_KEY), segment), shared by all rows
 MIN_PROGRESS_REPORTS = 16
@@ -144,7 +144,7 @@ def seed_batching(deterministic: bool, num_local: int) -> Callable:
 
     vmapped (fast), or with `deterministic_batching` one row after another (`map_seeds`: a
     row's numbers are then its own, whatever runs beside it). One row: no batch axis at all
-    (XLA's CPU code for size-1 batched matmuls is ~20% slower than unbatched).
+    (XLA's CPU code for size-1 batched matmuls is slower than unbatched).
     """
     if deterministic:
         return map_seeds

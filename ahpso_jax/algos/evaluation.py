@@ -31,13 +31,12 @@ from flax import struct
 from ahpso_jax.algos import networks, packed_scan
 from ahpso_jax.envs import Env
 
-# Steps per chunk (experiments/bench_hybrid.py swept 5-500). Each chunk costs a fixed ~30 us on
-# one CPU device, more with seeds sharded over two (the loop's predicate is reduced over the whole
-# batch, seeds included). On the MJX envs a vector step of 20 particles costs ~45 us, so short
-# chunks pay: a fresh pendulum actor's phase took 0.10 s against 0.49 s fixed-length. On gymnax
-# cartpole a vector step costs ~2-3 us and some particle nearly always balances for the whole
-# episode, even around a fresh actor, so the batch runs to the end anyway: no chunk size was
-# faster than one chunk (a fixed-length scan) in all three sweeps, and one chunk is used.
+# Steps per chunk, chosen by experiments/bench_hybrid.py's sweep (its results: docs/performance.md).
+# Each chunk costs a fixed overhead, more with seeds sharded over devices (the loop's predicate is
+# reduced over the whole batch, seeds included). On the MJX envs a vector step of 20 particles
+# costs far more than that overhead, so short chunks pay. On gymnax cartpole a vector step is cheap
+# and some particle nearly always balances for the whole episode, even around a fresh actor, so the
+# batch runs to the end anyway: no chunk size beat one chunk (a fixed-length scan), and one is used.
 CHUNK_STEPS = 10
 CHUNK_STEPS_BY_ENV = {"cartpole": 500}
 

@@ -72,17 +72,15 @@ def dense_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_typ
 
     Autodiff writes a Dense layer's weight gradient as x^T dy, one dot contracting both operands'
     leading (row) axis. XLA:CPU leaves that dot to Eigen rather than YNNPACK, and at PPO's sizes it
-    ran at 2-55 GFLOP/s: PureJaxRL's 64 x 64 and 64 x 2 weight gradients took ~50 of an update
-    step's ~200 us (profiled, `jax.profiler`). Here the backward pass copies x^T out first and
-    multiplies it by dy as a plain [k, rows] x [rows, n] matmul, which YNNPACK runs: that update
-    step 108 -> 94 us (one thread, side by side). Same values up to float summation order (~1e-7).
+    ran slowly (profiled with `jax.profiler`; docs/performance.md). Here the backward pass copies
+    x^T out first and multiplies it by dy as a plain [k, rows] x [rows, n] matmul, which YNNPACK
+    runs: a faster update step. Same values up to float summation order (~1e-7).
     The forward pass is the plain dot, except where a few rows meet a thin layer: a rollout's policy
     pass over `num_envs` <= FEW_ROWS observations, through a first layer of <= THIN_LAYER inputs or
     an output of <= THIN_LAYER logits. A YNNPACK call there costs more than its few hundred products;
-    `pairwise_dot`'s fused loop does not (the actor's pass on 4 rows, PureJaxRL's 4 -> 64 -> 64 -> 2:
-    1.52 -> 0.80 us; on 16 rows 2.9 -> 2.4 us; on 64 rows no gain, so larger batches keep the dot,
-    and so do the 64 x 64 layers, faster as dots even on 4 rows). PureJaxRL's whole work, one seed:
-    2.32 -> 2.24 s (fastest of 6, side by side).
+    `pairwise_dot`'s fused loop does not (it gains on 4 and 16 rows, not on 64, so larger batches
+    keep the dot, and so do the 64 x 64 layers, faster as dots even on 4 rows; the measurements:
+    docs/performance.md).
     """
     (lhs_contract, rhs_contract), batch = dimension_numbers
     assert lhs_contract == (lhs.ndim - 1,) and rhs_contract == (0,) and batch == ((), ()), dimension_numbers

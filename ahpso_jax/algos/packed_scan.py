@@ -5,11 +5,9 @@ body, its own small fused kernels. An environment's state is a pytree of many
 small arrays (gymnax's CartPole: 8 leaves of 4 envs; an MJX `Data` several
 dozen), so a rollout step paid a fixed cost per leaf that its arithmetic did
 not need. Packed into one array per dtype, the leaves are one buffer each, and
-XLA fuses the unpacking slices into their consumers. PureJaxRL's CartPole
-rollout, 128 steps of 4 envs: 431 -> 319 us (one thread, side by side; the
-same values bit for bit). The swarm's and the final evaluation's episodes use
-it too (AHPSO-PPO on cartpole, one seed: 1.90 -> 1.85 s; the MJX pendulum, whose
-steps cost far more than their carry, within the noise).
+XLA fuses the unpacking slices into their consumers: the same values bit for
+bit, a faster rollout (docs/performance.md, the packed carry). The swarm's and
+the final evaluation's episodes use it too.
 
 Packing concatenates the whole carry every iteration: it is for small carries
 (an env state), never one that holds a large array such as a replay buffer.

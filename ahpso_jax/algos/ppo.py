@@ -45,9 +45,8 @@ def shuffle(key, n: int) -> jax.Array:
     """A random permutation of `range(n)` (the minibatch order), from one sort of packed keys.
 
     `jax.random.permutation` sorts (random key, index) pairs; XLA's CPU sort of
-    two arrays calls a compiled comparator per comparison, about 0.7 ms for n =
-    512: a fifth of a PureJaxRL-config run (3.3 -> 2.6 s without it, 1 seed;
-    14.1 -> 9.9 s for 32 vmapped seeds on one core; side by side, docs/performance.md "The minibatch shuffle").
+    two arrays calls a compiled comparator per comparison: a large share of a
+    PureJaxRL-config run (docs/performance.md, "The minibatch shuffle").
     Here the index lives in the low ceil(log2 n) bits of a random uint32, so the
     sort is of one integer array, which XLA sorts natively. Equal random high
     bits (about n^2 / 2^(33 - log2 n) pairs a call: ~1 for n = 2048) keep their

@@ -66,7 +66,7 @@ def _verify(folder: Path) -> None:
     """Compare a checkpoint's files with the digests written after it was saved (a truncated or
     altered file fails here, before orbax reads it: orbax's readers print tracebacks from their
     threads on such files). A checkpoint whose digests were not written yet (a kill in the
-    ~50 ms between orbax's rename and them) is left to orbax's own checks."""
+    short window between orbax's rename and them) is left to orbax's own checks."""
     if not (folder / MANIFEST).is_file():
         return
     expected = json.loads((folder / MANIFEST).read_text())
@@ -90,7 +90,7 @@ class Checkpoints:
         self._quiet = _QuietOrbax()
         logging.getLogger("absl").addFilter(self._quiet)
         self._remove_unfinished()
-        # async: `save` returns once orbax has the arrays (~10 ms here, against ~50 ms for the
+        # async: `save` returns once orbax has the arrays (docs/performance.md, checkpoints; sooner than the
         # whole write of a pendulum run's state); the write overlaps the next chunk
         # in a multi-process run only process 0 saves (the carry is gathered onto it): orbax must
         # not wait for the others at its barriers

@@ -44,9 +44,8 @@ def mulhi(x: jax.Array) -> jax.Array:
     `jax.lax.mulhi` gives the same bits, but Shardy (JAX's partitioner) cannot lower it
     ("Unable to convert MHLO to StableHLO", JAX 0.10.2), so a program with seeds sharded over
     devices had to switch the whole process to the deprecated GSPMD partitioner. 64-bit types
-    are enabled only while this product is traced. Measured against `lax.mulhi` on the
-    standalone swarm (D = 500, 1,000 iterations, interleaved, best of 15): 31.9-33.2 ms
-    against 32.4-39.9 ms, so no cost.
+    are enabled only while this product is traced. Against `lax.mulhi` on the standalone swarm
+    (experiments/bench_swarm.py) it measured no slower.
     """
     with jax.enable_x64(True):
         return ((x.astype(jnp.uint64) * np.uint64(_M)) >> np.uint64(32)).astype(jnp.uint32)
