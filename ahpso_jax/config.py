@@ -58,6 +58,8 @@ class PPOConfig:
     lr: float = 2.5e-4
     anneal_lr: bool = True
     clip_value: bool = False  # true: PureJaxRL's clipped value loss, with its 1/2 (ppo.value_loss)
+    # running mean/std of the observations, held with the networks' params (networks.normalized)
+    normalize_obs: bool = False
 
     SWEEPABLE: ClassVar[tuple] = ("lr", "gamma", "gae_lambda", "clip_eps", "ent_coef", "vf_coef", "max_grad_norm")
 

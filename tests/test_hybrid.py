@@ -409,3 +409,28 @@ def test_the_swarms_random_streams_differ_between_seeds_and_from_ppos():
     first = [hybrid.swarm.algorithm(swarm_cfg).init(jax.random.split(s.swarm_key)[1], x0, swarm_cfg).positions
              for s in states]
     assert not np.allclose(first[0][1:], first[1][1:])
+
+
+def test_observation_statistics_are_left_out_of_the_particle_and_seen_by_it():
+    """ppo.normalize_obs: the swarm moves the weights only; its fitness episodes normalise the
+    observations with the PPO actor's statistics (a particle 0 that ignored them would score
+    differently from the PPO actor on the same start states)."""
+    cfg, env, init, phase = make_phase(["env=inverted_pendulum", "max_episode_steps=300", "ppo.normalize_obs=true"])
+    state = init(jax.random.PRNGKey(0))
+    inner = dict(state.ppo.params["actor"]["params"])
+    inner.update(obs_mean=jnp.full_like(inner["obs_mean"], 0.5), obs_var=jnp.full_like(inner["obs_var"], 0.01),
+                 obs_count=jnp.float32(50.0))
+    params = {**state.ppo.params, "actor": {"params": inner}}
+    result = jax.jit(phase)(params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
+    for name in networks.OBS_NORM_PARAMS:
+        np.testing.assert_array_equal(result.params["actor"]["params"][name], inner[name])
+    assert result.swarm.gbest.shape[0] == ravel_pytree(params["actor"])[0].shape[0] - 1 - 2 * env.obs_size - 1
+    # particle 0's first fitness is the PPO actor's own deterministic return, normalised as it is
+    evaluate = make_evaluate(env, training.make_policy_actor(env, cfg))
+    k_search = jax.random.split(jax.random.PRNGKey(1), 3)[0]  # the phase's keys, as hybrid.phase splits them
+    k_start = jax.random.split(jax.random.split(k_search)[0])[1]
+    own = float(evaluate(params["actor"], k_start, cfg.swarm.episodes).returns.mean())
+    np.testing.assert_allclose(-float(result.history["particle0_fitness"][0]), own, rtol=1e-5)
+    plain = {"params": {k: v for k, v in inner.items() if k not in networks.OBS_NORM_PARAMS}}
+    unnormalised = make_evaluate(env, networks.make_actor(env, cfg.network))(plain, k_start, cfg.swarm.episodes)
+    assert float(unnormalised.returns.mean()) != own  # the statistics matter on these start states

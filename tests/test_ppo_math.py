@@ -1,8 +1,12 @@
-"""GAE and the clipped surrogate against references computed independently."""
+"""GAE and the clipped surrogate against references computed independently; the running
+observation statistics (`ppo.normalize_obs`)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
+from ahpso_jax import envs
 from ahpso_jax.algos import networks, ppo
 
 
@@ -187,3 +191,47 @@ def test_shuffle_is_a_uniform_permutation():
     assert abs((perms[:, 0] < perms[:, 1]).mean() - 0.5) < 0.05
     assert len({tuple(p) for p in perms}) > 3700  # 8! = 40320: 3806 distinct expected among 4000 uniform draws
     assert np.array_equal(perms[0], np.asarray(ppo.shuffle(jax.random.split(jax.random.PRNGKey(0), draws)[0], n)))
+
+
+def test_running_observation_statistics_are_the_batches_mean_and_variance():
+    """`update_obs_norm` over several batches against numpy over all of them (its start count of
+    1e-4 at mean 0, variance 1 weighs almost nothing)."""
+    rng = np.random.default_rng(0)
+    batches = [rng.normal(3.0, 2.0, (n, 5)).astype(np.float32) for n in (7, 64, 1, 30)]
+    params = networks.Critic((8,), normalize_obs=True).init(jax.random.PRNGKey(0), jnp.zeros(5))
+    for b in batches:
+        params = networks.update_obs_norm(params, jnp.asarray(b))
+    seen = np.concatenate(batches)
+    inner = params["params"]
+    np.testing.assert_allclose(inner["obs_mean"], seen.mean(0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(inner["obs_var"], seen.var(0), rtol=1e-3)
+    assert float(inner["obs_count"]) == pytest.approx(len(seen) + networks.OBS_COUNT_INIT)
+    obs = jnp.asarray(seen[:3])
+    expect = networks.Critic((8,)).apply({"params": {k: v for k, v in inner.items() if not k.startswith("obs_")}},
+                                         (obs - inner["obs_mean"]) / jnp.sqrt(inner["obs_var"] + 1e-8))
+    np.testing.assert_allclose(networks.Critic((8,), normalize_obs=True).apply(params, obs), expect, rtol=1e-5)
+
+
+def test_normalize_obs_statistics_follow_the_rollouts_and_travel_with_the_policy(tmp_path):
+    """A run with ppo.normalize_obs: the statistics count every rollout step, move away from the
+    identity, are the same in the actor and the critic, and load_policy applies them."""
+    from ahpso_jax import config, load_policy, train
+
+    args = ["env=inverted_pendulum", "algo=ppo", "ppo.normalize_obs=true", "total_timesteps=4096",
+            "ppo.num_envs=8", "ppo.num_steps=64", "progress=false", f"run_dir={tmp_path / 'run'}"]
+    assert train.main(args) == 0
+    from ahpso_jax.run import run_dir as run_dir_lib
+
+    params = run_dir_lib.load_params(tmp_path / "run" / run_dir_lib.PARAMS_FILE)
+    actor, critic = params["actor"]["params"], params["critic"]["params"]
+    assert float(actor["obs_count"][0]) == pytest.approx(4096 + networks.OBS_COUNT_INIT)
+    for name in networks.OBS_NORM_PARAMS:
+        np.testing.assert_array_equal(actor[name], critic[name])
+    assert not np.allclose(actor["obs_var"][0], 1.0)
+    cfg = config.load(args[:-1])
+    env = envs.make("inverted_pendulum")
+    obs = np.array([0.1, -0.05, 0.3, 0.2], np.float32)
+    mean_of = networks.make_actor(env, cfg.network, True).apply(jax.tree.map(lambda x: x[0], params["actor"]), obs)[0]
+    np.testing.assert_allclose(load_policy(tmp_path / "run")(obs), mean_of, rtol=1e-5)
+    bare = jax.tree.map(lambda x: x[0], {"params": {k: v for k, v in actor.items() if not k.startswith("obs_")}})
+    assert not np.allclose(networks.make_actor(env, cfg.network).apply(bare, obs)[0], mean_of)

@@ -7,7 +7,8 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   PPO actor exactly, the others are it plus N(0, `swarm.init_scale`^2) noise.
   For a Gaussian actor the state-independent log-std is left out of the
   particle (it does not change a deterministic policy, so the swarm would only
-  drift it); it stays PPO's.
+  drift it); it stays PPO's. So are `ppo.normalize_obs`'s observation
+  statistics: every particle sees observations normalised as PPO's actor does.
 - the optimiser is AHPSO (`swarm.method=ahpso`, section 3) or plain PSO
   (`pso`, Clerc-Kennedy constants) under the same interval, particles,
   iterations, init scale and velocity clamp: the ablation.
@@ -106,17 +107,20 @@ def swarm_config(swarm_cfg):
     return cls(**values)
 
 
-def split_log_std(actor_params) -> tuple[Any, Any]:
-    """(what the swarm optimises, what it leaves alone): the Gaussian log-std, if any, is left out."""
+# actor params the swarm leaves alone: the Gaussian's log-std (it does not change a deterministic
+# policy, so the swarm would only drift it) and the observation statistics (not weights)
+FIXED_PARAMS = ("log_std",) + networks.OBS_NORM_PARAMS
+
+
+def split_fixed(actor_params) -> tuple[Any, dict]:
+    """(what the swarm optimises, what it leaves alone: FIXED_PARAMS present in the actor)."""
     inner = dict(actor_params["params"])
-    log_std = inner.pop("log_std", None)
-    return {"params": inner}, log_std
+    fixed = {name: inner.pop(name) for name in FIXED_PARAMS if name in inner}
+    return {"params": inner}, fixed
 
 
-def join_log_std(swarmed, log_std):
-    if log_std is None:
-        return swarmed
-    return {"params": {**swarmed["params"], "log_std": log_std}}
+def join_fixed(swarmed, fixed: dict):
+    return {"params": {**swarmed["params"], **fixed}}
 
 
 def make_critic_update(critic, ppo_cfg):
@@ -162,12 +166,13 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     ppo_init, ppo_iteration = ppo.make_ppo(env, cfg, num_iterations)
     learning_rate = ppo.learning_rate(cfg.ppo, num_iterations)
     # each particle has its own weights: many tiny matmuls, summed pairwise (see networks.pairwise_dot)
-    actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
+    actor = networks.make_actor(env, cfg.network, cfg.ppo.normalize_obs).clone(dot_general=networks.pairwise_dot)
     verified = s.accept == "verified"
     evaluate_fitness = make_evaluate(env, actor, s.deterministic, chunk_steps=chunk_steps)
     # the critic's data: fresh episodes of the adopted actor's sampling policy, the policy whose V PPO needs
     evaluate_critic = make_evaluate(env, actor, deterministic=False, record=True, chunk_steps=chunk_steps)
-    critic_optimizer, update_critic = make_critic_update(networks.make_critic(cfg.network), cfg.ppo)
+    critic_optimizer, update_critic = make_critic_update(networks.make_critic(cfg.network, cfg.ppo.normalize_obs),
+                                                             cfg.ppo)
     swarm_cfg = swarm_config(s)
     algo = swarm.algorithm(swarm_cfg)
     swarm_on = s.iterations > 0
@@ -177,14 +182,14 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         return HybridState(ppo_state, jax.random.fold_in(key, SWARM_KEY_SALT),
                            critic_optimizer.init(ppo_state.params["critic"]))
 
-    def play(evaluate, positions, unravel, log_std, key, num_episodes):
+    def play(evaluate, positions, unravel, fixed, key, num_episodes):
         """Every particle's episodes from the same start states: (Evaluation [P, ...], real, simulated steps)."""
-        params = jax.vmap(lambda x: join_log_std(unravel(x), log_std))(positions)
+        params = jax.vmap(lambda x: join_fixed(unravel(x), fixed))(positions)
         ev = jax.vmap(lambda p: evaluate(p, key, num_episodes))(params)
         # the particles' loops run side by side until the last one stops: that is what is computed
         return ev, ev.lengths.sum(), ev.simulated_steps.max() * positions.shape[0]
 
-    def search(x0, unravel, log_std, key):
+    def search(x0, unravel, fixed, key):
         """Eq 6-21 from x0 in Algorithm 1's order (as `swarm.state.run`): the start is evaluated,
         then each of the `swarm.iterations` moves, the last one included. With `swarm.stop_at_return`
         or `swarm.patience` the phase stops early: the remaining iterations are skipped (no move, no
@@ -194,7 +199,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
 
         def told(carry, k_eval, mutated):
             state, since = carry  # since: evaluations since gbest last improved
-            ev, real, simulated = play(evaluate_fitness, state.positions, unravel, log_std, k_eval, s.episodes)
+            ev, real, simulated = play(evaluate_fitness, state.positions, unravel, fixed, k_eval, s.episodes)
             new = swarm.tell(state, -ev.returns.mean(axis=1))
             since = jnp.where(new.gbest_fitness < state.gbest_fitness, 0, since + 1)
             return (new, since), {"gbest_fitness": new.gbest_fitness, "particle0_fitness": new.fitness[0],
@@ -227,15 +232,15 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         return final, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
 
     def phase(params, critic_opt_state, key, critic_lr) -> Phase:
-        swarmed, log_std = split_log_std(params["actor"])
+        swarmed, fixed = split_fixed(params["actor"])
         x0, unravel = ravel_pytree(swarmed)
         k_search, k_verify, k_critic = jax.random.split(key, 3)
-        final, history = search(x0, unravel, log_std, k_search)
+        final, history = search(x0, unravel, fixed, k_search)
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
         real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
         nan = jnp.float32(jnp.nan)
         if verified:  # gbest (row 0) and the PPO actor (row 1) on the same fresh start states
-            ev, real_v, simulated_v = play(evaluate_fitness, jnp.stack([final.gbest, x0]), unravel, log_std,
+            ev, real_v, simulated_v = play(evaluate_fitness, jnp.stack([final.gbest, x0]), unravel, fixed,
                                            k_verify, s.accept_episodes)
             returns = ev.returns.mean(axis=1)
             accepted = returns[0] > returns[1]
@@ -244,10 +249,10 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             real, simulated = real + real_v, simulated + simulated_v
         else:
             accepted, x_new, verified_gain = jnp.bool_(True), final.gbest, nan
-        new_params = {**params, "actor": join_log_std(unravel(x_new), log_std)}
+        new_params = {**params, "actor": join_fixed(unravel(x_new), fixed)}
         loss_before = loss_after = nan
         if s.critic_update:
-            ev, real_c, simulated_c = play(evaluate_critic, x_new[None], unravel, log_std, k_critic,
+            ev, real_c, simulated_c = play(evaluate_critic, x_new[None], unravel, fixed, k_critic,
                                            s.critic_episodes)
             real, simulated = real + real_c, simulated + simulated_c
             if s.critic_adam == "reset":

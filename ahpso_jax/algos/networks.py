@@ -118,10 +118,40 @@ def _dense(features: int, scale: float, dot_general=dense_dot) -> nn.Dense:
                     dot_general=dot_general)
 
 
+OBS_NORM_PARAMS = ("obs_mean", "obs_var", "obs_count")  # not trained, not swarmed: running statistics
+OBS_COUNT_INIT = 1e-4  # the running count's start (gym's and PureJaxRL's RunningMeanStd epsilon)
+
+
+def normalized(module: nn.Module, obs):
+    """`(obs - mean) / sqrt(var + 1e-8)` with the running statistics held as the module's params
+    `obs_mean`, `obs_var` (and `obs_count`): saved, checkpointed and loaded with the weights, so
+    every caller of `apply` (training, the swarm's fitness, evaluation, `load_policy`) sees the
+    same normalised observation. Gradients stop at them; `update_obs_norm` moves them."""
+    size = obs.shape[-1]
+    mean = module.param("obs_mean", nn.initializers.zeros, (size,))
+    var = module.param("obs_var", nn.initializers.ones, (size,))
+    module.param("obs_count", nn.initializers.constant(OBS_COUNT_INIT), ())
+    return (obs - jax.lax.stop_gradient(mean)) * jax.lax.rsqrt(jax.lax.stop_gradient(var) + 1e-8)
+
+
+def update_obs_norm(params, obs):
+    """`params` (a module's, with `normalized`'s statistics) with the statistics updated by the
+    batch `obs` [..., size]: Chan et al.'s parallel mean and variance, as gym's RunningMeanStd."""
+    inner = params["params"]
+    batch = obs.reshape(-1, obs.shape[-1])
+    b_mean, b_var, b_count = batch.mean(0), batch.var(0), jnp.float32(batch.shape[0])
+    mean, var, count = inner["obs_mean"], inner["obs_var"], inner["obs_count"]
+    delta, total = b_mean - mean, count + b_count
+    new_var = (var * count + b_var * b_count + delta**2 * count * b_count / total) / total
+    return {**params, "params": {**inner, "obs_mean": mean + delta * b_count / total, "obs_var": new_var,
+                                 "obs_count": total}}
+
+
 class Actor(nn.Module):
     """Returns logits (discrete) or (mean, log_std) (continuous).
 
     `dot_general`: the layers' matmul (`dense_dot`); the swarm's evaluation uses `pairwise_dot`.
+    `normalize_obs`: observations normalised by running statistics first (`normalized`).
     """
 
     hidden: Sequence[int]
@@ -131,10 +161,11 @@ class Actor(nn.Module):
     action_high: float = 1.0
     init_log_std: float = 0.0
     dot_general: Callable = dense_dot
+    normalize_obs: bool = False
 
     @nn.compact
     def __call__(self, obs):
-        x = obs
+        x = normalized(self, obs) if self.normalize_obs else obs
         for width in self.hidden:
             x = jnp.tanh(_dense(width, np.sqrt(2), self.dot_general)(x))
         if self.num_actions is not None:
@@ -147,10 +178,11 @@ class Actor(nn.Module):
 
 class Critic(nn.Module):
     hidden: Sequence[int]
+    normalize_obs: bool = False
 
     @nn.compact
     def __call__(self, obs):
-        x = obs
+        x = normalized(self, obs) if self.normalize_obs else obs
         for width in self.hidden:
             x = jnp.tanh(_dense(width, np.sqrt(2))(x))
         return _dense(1, 1.0)(x)[..., 0]
@@ -205,7 +237,7 @@ def mode(out, discrete: bool):
     return out[0]
 
 
-def make_actor(env, network_cfg) -> Actor:
+def make_actor(env, network_cfg, normalize_obs: bool = False) -> Actor:
     return Actor(
         hidden=tuple(network_cfg.actor_hidden),
         num_actions=env.num_actions,
@@ -213,8 +245,9 @@ def make_actor(env, network_cfg) -> Actor:
         action_low=env.action_low,
         action_high=env.action_high,
         init_log_std=network_cfg.init_log_std,
+        normalize_obs=normalize_obs,
     )
 
 
-def make_critic(network_cfg) -> Critic:
-    return Critic(hidden=tuple(network_cfg.critic_hidden))
+def make_critic(network_cfg, normalize_obs: bool = False) -> Critic:
+    return Critic(hidden=tuple(network_cfg.critic_hidden), normalize_obs=normalize_obs)

@@ -17,6 +17,12 @@ Where this PPO and the paper (or PureJaxRL) differ, on purpose (docs/ahpso.md):
 - The value loss is eq 5's squared error, with no 1/2 factor and no clipping,
   by default; `ppo.clip_value=true` gives PureJaxRL's
   0.5 * max((V - R)^2, (V_clip - R)^2), V_clip = V_old + clip(V - V_old, +-eps).
+- `ppo.normalize_obs` (off by default): the actor and critic see observations
+  normalised by running statistics (`networks.normalized`), as Brax's PPO and
+  PureJaxRL's continuous-control wrappers do. The statistics are updated once an
+  iteration, after the update, from the rollout's observations, so the rollout,
+  its log-probabilities and the update all use the same ones (Brax updates them
+  before its update; PureJaxRL's wrapper at every env step).
 """
 
 from __future__ import annotations
@@ -140,8 +146,8 @@ def make_optimizer(cfg, num_iterations: int) -> optax.GradientTransformation:
 
 def make_ppo(env: Env, cfg, num_iterations: int):
     p = cfg.ppo
-    actor = networks.make_actor(env, cfg.network)
-    critic = networks.make_critic(cfg.network)
+    actor = networks.make_actor(env, cfg.network, p.normalize_obs)
+    critic = networks.make_critic(cfg.network, p.normalize_obs)
     discrete = env.discrete
     optimizer = make_optimizer(cfg, num_iterations)
     batch_size = p.num_envs * p.num_steps
@@ -216,6 +222,8 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         perms = jax.vmap(lambda k: shuffle(k, batch_size))(jax.random.split(k_epochs, p.update_epochs))
         (flat, opt_state, _, _), stats = jax.lax.scan(update_epoch, (flat, state.opt_state, batch, state.params), perms)
         params = unravel(flat)
+        if p.normalize_obs:  # after the update, which used the statistics the rollout acted with
+            params = {name: networks.update_obs_norm(params[name], obs) for name in ("actor", "critic")}
         episodes = done.sum()
         metrics = {k: v.mean() for k, v in stats.items()}
         metrics["episodes"] = episodes

@@ -94,6 +94,9 @@ def _check_ddpg(cfg) -> None:
     if batch % d.num_envs:
         raise ConfigError(f"ddpg.num_envs={d.num_envs} must divide ppo.num_envs * ppo.num_steps = {batch} "
                           "(one iteration)")
+    if cfg.ppo.normalize_obs:
+        raise ConfigError("ppo.normalize_obs=true is PPO's (algo=ppo, ahpso_ppo); DDPG has no observation "
+                          "normalisation")
     if d.warmup_steps >= cfg.total_timesteps:
         raise ConfigError(f"ddpg.warmup_steps={d.warmup_steps} must be < total_timesteps={cfg.total_timesteps} "
                           "(no update would ever run)")
@@ -113,8 +116,11 @@ def get(name: str) -> Algorithm:
     return ALGORITHMS[name]
 
 
-register("ahpso_ppo", Algorithm(make_hybrid_segments, lambda env, cfg: networks.make_actor(env, cfg.network),
-                                ("ppo", "network", "swarm"), lambda cfg: cfg.swarm.interval, "cycle", _check_hybrid))
-register("ppo", Algorithm(one_iteration_segments(ppo.make_ppo), lambda env, cfg: networks.make_actor(env, cfg.network),
-                          ("ppo", "network")))
+def _ppo_actor(env, cfg):
+    return networks.make_actor(env, cfg.network, cfg.ppo.normalize_obs)
+
+
+register("ahpso_ppo", Algorithm(make_hybrid_segments, _ppo_actor, ("ppo", "network", "swarm"),
+                                lambda cfg: cfg.swarm.interval, "cycle", _check_hybrid))
+register("ppo", Algorithm(one_iteration_segments(ppo.make_ppo), _ppo_actor, ("ppo", "network")))
 register("ddpg", Algorithm(one_iteration_segments(ddpg.make_ddpg), ddpg.make_actor, ("ddpg",), check=_check_ddpg))
