@@ -198,18 +198,20 @@ def test_parallel_launches_get_their_own_run_dirs(tmp_path):
         assert not (tmp_path / "same-2").exists()
 
 
-def test_a_gymnax_run_is_named_flat_and_renders_without_a_pose(cli, tmp_path):
-    """env=gymnax/<id> through the CLI: the default run directory has no '/' from the env name,
-    and `render` draws the observation and action over the episode (no cart-and-pole pose)."""
+def test_a_gymnax_run_is_named_flat_and_renders_without_a_pose(tmp_path, monkeypatch):
+    """env=gymnax/<id> through the CLI (in process): the default run directory has no '/' from the
+    env name, and `render` draws the observation and action over the episode (no pose to draw)."""
     from PIL import Image
 
+    from ahpso_jax import train
     from ahpso_jax.render import POSE, render_run
 
-    result = cli("env=gymnax/Pendulum-v1", "algo=ppo", "total_timesteps=2048", "eval_episodes=2", "progress=false")
-    assert result.returncode == 0, result.stderr
+    monkeypatch.chdir(tmp_path)
+    assert train.main(["env=gymnax/Pendulum-v1", "algo=ppo", "total_timesteps=2048", "eval_episodes=2",
+                       "max_episode_steps=50", "progress=false"]) == 0
     (run,) = (tmp_path / "runs").iterdir()
     assert run.name.startswith("gymnax-Pendulum-v1-ppo-") and (run / "summary.json").is_file()
     assert "gymnax/Pendulum-v1" not in POSE
     path, total = render_run(run, tmp_path / "pendulum.gif")
-    assert Image.open(path).n_frames == 101  # 201 observations (200 steps and the start), every second drawn
-    assert -2000 < total < 0
+    assert Image.open(path).n_frames == 26  # 51 observations (50 steps and the start), every second drawn
+    assert -1000 < total < 0

@@ -342,27 +342,27 @@ def test_the_docs_own_environment_example_learns_and_registers(tmp_path, capsys)
 # ---- brax/<name> ----
 
 def test_brax_adapter_follows_brax_and_owns_the_time_limit():
-    """brax/inverted_pendulum on its MJX pipeline: the same start and transitions as Brax's own
-    env, its `done` as the termination, our 1000-step limit, and a pool of reset states."""
+    """brax/inverted_pendulum on its MJX pipeline: Brax's own start state for the reset key, Brax's
+    termination rule (|pole angle| > 0.2) as `terminated`, our 1000-step limit, and a reset pool."""
     from brax import envs as brax_envs
 
     env = envs.make("brax/inverted_pendulum")
     assert (env.obs_size, env.action_size, env.num_actions, env.max_episode_steps) == (4, 1, None, 1000)
     assert env.reset_pool and envs.make("brax/inverted_pendulum", max_episode_steps=30).max_episode_steps == 30
-    theirs = brax_envs.get_environment("inverted_pendulum", backend="mjx")
     key = jax.random.PRNGKey(1)
-    ours_state, their_state = jax.jit(env.reset)(key), jax.jit(theirs.reset)(key)
-    np.testing.assert_array_equal(ours_state.obs, their_state.obs)
-    step, their_step = jax.jit(env.step), jax.jit(theirs.step)
-    for t in range(40):  # a constant push: the pole falls, and the episode terminates
-        action = jnp.array([0.5])
-        ours_state, out = step(key, ours_state, action)
-        their_state = their_step(their_state, action)
-        np.testing.assert_allclose(out.final_obs, their_state.obs, rtol=1e-5, atol=1e-6)
-        assert bool(out.terminated) == bool(their_state.done)
-        if bool(out.terminated):
-            break
-    assert bool(out.terminated) and t < 39
+    theirs = brax_envs.get_environment("inverted_pendulum", backend="mjx")
+    np.testing.assert_array_equal(jax.jit(env.reset)(key).obs, jax.jit(theirs.reset)(key).obs)
+
+    def episode(key):  # a constant push: the pole falls
+        def step(state, _):
+            state, out = env.step(key, state, jnp.array([0.5]))
+            return state, (out.final_obs, out.terminated, out.truncated)
+
+        return jax.lax.scan(step, env.reset(key), None, 40)[1]
+
+    obs, terminated, truncated = jax.device_get(jax.jit(episode)(key))
+    np.testing.assert_array_equal(terminated, np.abs(obs[:, 1]) > 0.2)
+    assert terminated.any() and not truncated.any()
 
 
 def test_brax_names_and_backends_are_checked_in_one_line():

@@ -311,17 +311,6 @@ def test_plain_pso_method_runs_under_the_same_schedule():
     assert not np.array_equal(result.swarm.positions, other.swarm.positions)
 
 
-def test_gaussian_actor_log_std_is_left_out_of_the_particle():
-    cfg, env, init, phase = make_phase(["env=inverted_pendulum", "max_episode_steps=20"])
-    state = init(jax.random.PRNGKey(0))
-    actor_params = state.ppo.params["actor"]
-    actor_params = {"params": {**actor_params["params"], "log_std": jnp.array([-0.7])}}
-    params = {**state.ppo.params, "actor": actor_params}
-    result = jax.jit(phase)(params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
-    np.testing.assert_array_equal(result.params["actor"]["params"]["log_std"], np.float32([-0.7]))
-    assert result.swarm.gbest.shape[0] == ravel_pytree(actor_params)[0].shape[0] - 1
-
-
 def test_env_step_accounting(trained, tmp_path):
     """Real swarm steps: each episode up to its end (<= the masked bound); simulated: whole chunks."""
     summary = trained(*TINY, "algo=ahpso_ppo", "swarm.episodes=2", "num_seeds=2")
@@ -411,24 +400,23 @@ def test_the_swarms_random_streams_differ_between_seeds_and_from_ppos():
     assert not np.allclose(first[0][1:], first[1][1:])
 
 
-def test_observation_statistics_are_left_out_of_the_particle_and_seen_by_it():
-    """ppo.normalize_obs: the swarm moves the weights only; its fitness episodes normalise the
-    observations with the PPO actor's statistics (a particle 0 that ignored them would score
-    differently from the PPO actor on the same start states)."""
+def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_seen_by_it():
+    """The swarm moves the weights only: the Gaussian's log-std and `ppo.normalize_obs`'s statistics
+    stay PPO's, and its fitness episodes normalise the observations with the PPO actor's statistics
+    (a particle 0 that ignored them would score differently from the PPO actor on the same starts)."""
     cfg, env, init, phase = make_phase(["env=inverted_pendulum", "max_episode_steps=300", "ppo.normalize_obs=true"])
     state = init(jax.random.PRNGKey(0))
     inner = dict(state.ppo.params["actor"]["params"])
     inner.update(obs_mean=jnp.full_like(inner["obs_mean"], 0.5), obs_var=jnp.full_like(inner["obs_var"], 0.01),
-                 obs_count=jnp.float32(50.0))
+                 obs_count=jnp.float32(50.0), log_std=jnp.array([-0.7]))
     params = {**state.ppo.params, "actor": {"params": inner}}
     result = jax.jit(phase)(params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
-    for name in networks.OBS_NORM_PARAMS:
+    for name in ("log_std",) + networks.OBS_NORM_PARAMS:
         np.testing.assert_array_equal(result.params["actor"]["params"][name], inner[name])
     assert result.swarm.gbest.shape[0] == ravel_pytree(params["actor"])[0].shape[0] - 1 - 2 * env.obs_size - 1
     # particle 0's first fitness is the PPO actor's own deterministic return, normalised as it is
     evaluate = make_evaluate(env, training.make_policy_actor(env, cfg))
-    k_search = jax.random.split(jax.random.PRNGKey(1), 3)[0]  # the phase's keys, as hybrid.phase splits them
-    k_start = jax.random.split(jax.random.split(k_search)[0])[1]
+    k_start = phase_keys(jax.random.PRNGKey(1))[0]
     own = float(evaluate(params["actor"], k_start, cfg.swarm.episodes).returns.mean())
     np.testing.assert_allclose(-float(result.history["particle0_fitness"][0]), own, rtol=1e-5)
     plain = {"params": {k: v for k, v in inner.items() if k not in networks.OBS_NORM_PARAMS}}

@@ -216,22 +216,21 @@ def test_normalize_obs_statistics_follow_the_rollouts_and_travel_with_the_policy
     """A run with ppo.normalize_obs: the statistics count every rollout step, move away from the
     identity, are the same in the actor and the critic, and load_policy applies them."""
     from ahpso_jax import config, load_policy, train
-
-    args = ["env=inverted_pendulum", "algo=ppo", "ppo.normalize_obs=true", "total_timesteps=4096",
-            "ppo.num_envs=8", "ppo.num_steps=64", "progress=false", f"run_dir={tmp_path / 'run'}"]
-    assert train.main(args) == 0
     from ahpso_jax.run import run_dir as run_dir_lib
 
+    args = ["env=cartpole", "algo=ppo", "ppo.normalize_obs=true", "total_timesteps=2048", "ppo.num_envs=8",
+            "ppo.num_steps=64", "eval_episodes=2", "progress=false", f"run_dir={tmp_path / 'run'}"]
+    assert train.main(args) == 0
     params = run_dir_lib.load_params(tmp_path / "run" / run_dir_lib.PARAMS_FILE)
     actor, critic = params["actor"]["params"], params["critic"]["params"]
-    assert float(actor["obs_count"][0]) == pytest.approx(4096 + networks.OBS_COUNT_INIT)
+    assert float(actor["obs_count"][0]) == pytest.approx(2048 + networks.OBS_COUNT_INIT)
     for name in networks.OBS_NORM_PARAMS:
         np.testing.assert_array_equal(actor[name], critic[name])
-    assert not np.allclose(actor["obs_var"][0], 1.0)
+    assert not np.allclose(actor["obs_var"][0], 1.0, atol=0.05)
     cfg = config.load(args[:-1])
-    env = envs.make("inverted_pendulum")
-    obs = np.array([0.1, -0.05, 0.3, 0.2], np.float32)
-    mean_of = networks.make_actor(env, cfg.network, True).apply(jax.tree.map(lambda x: x[0], params["actor"]), obs)[0]
-    np.testing.assert_allclose(load_policy(tmp_path / "run")(obs), mean_of, rtol=1e-5)
+    env = envs.make("cartpole")
+    obs = np.random.default_rng(1).normal(0, 0.3, (64, 4)).astype(np.float32)
+    logits = networks.make_actor(env, cfg.network, True).apply(jax.tree.map(lambda x: x[0], params["actor"]), obs)
+    np.testing.assert_array_equal(load_policy(tmp_path / "run")(obs), np.argmax(logits, -1))
     bare = jax.tree.map(lambda x: x[0], {"params": {k: v for k, v in actor.items() if not k.startswith("obs_")}})
-    assert not np.allclose(networks.make_actor(env, cfg.network).apply(bare, obs)[0], mean_of)
+    assert not np.allclose(networks.make_actor(env, cfg.network).apply(bare, obs), logits)
