@@ -191,12 +191,13 @@ def test_nan_stops_the_run_naming_the_iteration(work):
     assert not (work / "nan" / "summary.json").exists()
 
 
-def test_divergence_without_a_nan_is_warned_once(work):
+def test_divergence_without_a_nan_is_warned_once(work, capsys):
     """ppo.lr=1e6 never produces a NaN: its value loss sits near 1e14 while the returns are ~10."""
-    result = run_cli(["algo=ppo", "env=cartpole", "total_timesteps=20480", "checkpoint_every=5", "ppo.lr=1e6",
-                      "run_dir=diverged", *COMMON], cwd=work, timeout=TIMEOUT)
-    assert result.returncode == 0, result.stderr
-    warnings = [line for line in result.stderr.splitlines() if line.startswith("warning:")]
+    from ahpso_jax.train import main
+
+    assert main(["algo=ppo", "env=cartpole", "total_timesteps=20480", "checkpoint_every=5", "ppo.lr=1e6",
+                 f"run_dir={work / 'diverged'}", *COMMON]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 1 and warnings[0].startswith("warning: value_loss=") and "at iteration 0" in warnings[0]
     assert "diverging" in warnings[0]
 

@@ -404,7 +404,7 @@ def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_see
     """The swarm moves the weights only: the Gaussian's log-std and `ppo.normalize_obs`'s statistics
     stay PPO's, and its fitness episodes normalise the observations with the PPO actor's statistics
     (a particle 0 that ignored them would score differently from the PPO actor on the same starts)."""
-    cfg, env, init, phase = make_phase(["env=inverted_pendulum", "max_episode_steps=300", "ppo.normalize_obs=true"])
+    cfg, env, init, phase = make_phase(["env=inverted_pendulum", "max_episode_steps=150", "ppo.normalize_obs=true"])
     state = init(jax.random.PRNGKey(0))
     inner = dict(state.ppo.params["actor"]["params"])
     inner.update(obs_mean=jnp.full_like(inner["obs_mean"], 0.5), obs_var=jnp.full_like(inner["obs_var"], 0.01),

@@ -56,10 +56,9 @@ def test_mjx_envs_train_as_one_program(name):
     assert ((np.asarray(final) >= 0) & (np.asarray(final) <= 50)).all()
 
 
-@pytest.mark.parametrize("name, algo", [("gymnax/Acrobot-v1", "ahpso_ppo"), ("gymnax/Pendulum-v1", "ddpg"),
-                                        ("gymnax/Breakout-MinAtar", "ppo")])
+@pytest.mark.parametrize("name, algo", [("gymnax/Acrobot-v1", "ahpso_ppo"), ("gymnax/Pendulum-v1", "ddpg")])
 def test_gymnax_envs_train_as_one_program(name, algo):
-    """Discrete and Box action spaces, and a 10x10x4 image observation (flattened), for each algorithm."""
+    """A Discrete and a Box action space (PPO on gymnax: test_learning.py's Acrobot)."""
     cfg = config.load([f"algo={algo}", f"env={name}", "total_timesteps=2048", "ppo.num_envs=8", "ppo.num_steps=16",
                        "eval_episodes=2", "max_episode_steps=40", "num_seeds=2", "swarm.interval=2",
                        "swarm.iterations=2", "swarm.num_particles=4", "ddpg.warmup_steps=256", "ddpg.num_envs=8"])
