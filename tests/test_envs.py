@@ -106,19 +106,28 @@ def test_inverted_pendulum_matches_brax_model_step_for_step():
     import brax.envs
 
     brax_env = brax.envs.get_environment("inverted_pendulum", backend="mjx")
+    # Brax is stepped through our adapter (env=brax/inverted_pendulum), which is checked on the way:
+    # Brax's own start state, Brax's termination rule (|pole angle| > 0.2), our limit, a reset pool
+    adapter = envs.make("brax/inverted_pendulum")
+    assert (adapter.obs_size, adapter.action_size, adapter.num_actions, adapter.max_episode_steps) == (4, 1, None, 1000)
+    assert adapter.reset_pool and envs.make("brax/inverted_pendulum", max_episode_steps=30).max_episode_steps == 30
     ours = envs.make("inverted_pendulum")
-    brax_reset, brax_step, our_step = jax.jit(brax_env.reset), jax.jit(brax_env.step), jax.jit(ours.core_step)
+    adapter_reset, adapter_step = jax.jit(adapter.core_reset), jax.jit(adapter.core_step)
+    brax_reset = lambda key: adapter_reset(key)[0]  # noqa: E731
+    our_step = jax.jit(ours.core_step)
     brax_init = jax.jit(brax_env.pipeline_init)
     rng = np.random.default_rng(1)
+    np.testing.assert_array_equal(brax_reset(jax.random.PRNGKey(5)).obs, brax_env.reset(jax.random.PRNGKey(5)).obs)
 
     def compare(bs, force_fn):
         ps = PhysicsState(bs.pipeline_state.qpos, bs.pipeline_state.qvel, jnp.zeros(2))
         errors, max_x = [], 0.0
         for _ in range(ours.max_episode_steps):
             force = jnp.array([force_fn()], jnp.float32)
-            bs = brax_step(bs, force / 3.0)  # Brax takes [-1, 1] and scales it to [-3, 3]
+            bs, brax_obs, _, brax_terminated = adapter_step(bs, force / 3.0)  # Brax takes [-1, 1], scales to [-3, 3]
+            assert bool(brax_terminated) == bool(abs(float(brax_obs[1])) > 0.2)
             ps, obs, _, terminated = our_step(ps, force)
-            errors.append(float(np.abs(np.asarray(bs.obs) - np.asarray(obs)).max()))
+            errors.append(float(np.abs(np.asarray(brax_obs) - np.asarray(obs)).max()))
             max_x = max(max_x, abs(float(obs[0])))
             if bool(terminated):
                 break
@@ -340,30 +349,6 @@ def test_the_docs_own_environment_example_learns_and_registers(tmp_path, capsys)
 
 
 # ---- brax/<name> ----
-
-def test_brax_adapter_follows_brax_and_owns_the_time_limit():
-    """brax/inverted_pendulum on its MJX pipeline: Brax's own start state for the reset key, Brax's
-    termination rule (|pole angle| > 0.2) as `terminated`, our 1000-step limit, and a reset pool."""
-    from brax import envs as brax_envs
-
-    env = envs.make("brax/inverted_pendulum")
-    assert (env.obs_size, env.action_size, env.num_actions, env.max_episode_steps) == (4, 1, None, 1000)
-    assert env.reset_pool and envs.make("brax/inverted_pendulum", max_episode_steps=30).max_episode_steps == 30
-    key = jax.random.PRNGKey(1)
-    theirs = brax_envs.get_environment("inverted_pendulum", backend="mjx")
-    np.testing.assert_array_equal(jax.jit(env.reset)(key).obs, jax.jit(theirs.reset)(key).obs)
-
-    def episode(key):  # a constant push: the pole falls
-        def step(state, _):
-            state, out = env.step(key, state, jnp.array([0.5]))
-            return state, (out.final_obs, out.terminated, out.truncated)
-
-        return jax.lax.scan(step, env.reset(key), None, 40)[1]
-
-    obs, terminated, truncated = jax.device_get(jax.jit(episode)(key))
-    np.testing.assert_array_equal(terminated, np.abs(obs[:, 1]) > 0.2)
-    assert terminated.any() and not truncated.any()
-
 
 def test_brax_names_and_backends_are_checked_in_one_line():
     with pytest.raises(ValueError, match="'brax/pendulum' is not a Brax environment; valid: brax/ant"):

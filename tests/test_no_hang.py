@@ -1,5 +1,5 @@
 """Regression: 4+ vmapped seeds with a 64x64 layer hung for good (jaxlib 0.10's batched QR; see
-`networks.orthogonal`). Every algo x an actor of one and two hidden layers x 1, 3, 4 and 8 seeds,
+`networks.orthogonal`). AHPSO-PPO (its init holds PPO's) and DDPG x an actor of one and two hidden layers x 1, 3, 4 and 8 seeds,
 each algo's runs in subprocesses under a timeout, so a hang fails instead of stalling CI.
 
 The CPU is set up as the CLI sets it for the seed count (`host_devices.split_cpu(rows)`): 1 and 3
@@ -25,8 +25,9 @@ from conftest import ROOT
 
 SEEDS = (1, 3, 4, 8)
 ACTORS = ("[64]", "[64,64]")
-BUDGET = {  # one PPO iteration (one AHPSO-PPO cycle of 1 iteration, a 2-iteration swarm phase)
-    "ppo": ["total_timesteps=512"],
+# one AHPSO-PPO cycle of 1 iteration and a 2-iteration swarm phase: its init and training hold all of
+# PPO's (the same actor, critic and optimiser), so PPO needs no run of its own; DDPG's networks differ
+BUDGET = {
     "ahpso_ppo": ["total_timesteps=512", "swarm.interval=1", "swarm.iterations=2", "swarm.num_particles=4"],
     "ddpg": ["total_timesteps=1024", "ddpg.warmup_steps=512", "ddpg.num_envs=16", "ddpg.batch_size=16"],
 }
