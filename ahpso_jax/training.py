@@ -233,9 +233,12 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         state = over_seeds(lambda a: algorithm(a[1]).init(a[0]), (split_keys(keys)[0], values))
         return Carry(state, jnp.zeros(keys.shape[0], jnp.float32), values)
 
+    def due(i, every):
+        """Segment `i` is every `every`-th or the run's last, and not a padded one past the end."""
+        return (((i + 1) % every == 0) | (i == n_segments - 1)) & (i < n_segments)
+
     def report(i, metrics, swarm_steps):
         """Send the progress callback from segment `i` if it is due (every `report_every`-th and the last)."""
-        due = (((i + 1) % report_every == 0) | (i == n_segments - 1)) & (i < n_segments)
         returns = metrics["return_mean"][-1]
         finite = jnp.isfinite(returns)
         sums = jnp.stack([jnp.where(finite, returns, 0.0).sum(), finite.sum().astype(jnp.float32),
@@ -251,7 +254,7 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
 
         # `i` is the scan index, not batched over rows and the same on every device: the cond
         # runs one branch, and every device takes it, as the collective in `send` needs
-        jax.lax.cond(due, send, lambda sums: None, sums)
+        jax.lax.cond(due(i, report_every), send, lambda sums: None, sums)
 
     def chunk_local(carry, first, length):
         """`length` segments from segment `first`; segments past the run's end are skipped."""
@@ -294,8 +297,7 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
             return over_seeds(lambda st: evaluate(params_of(st)["actor"], key, cfg.eval_episodes).returns.mean(),
                               state)
 
-        due = (((i + 1) % eval_segments == 0) | (i == n_segments - 1)) & (i < n_segments)
-        returns = jax.lax.cond(due, play, lambda _: jnp.full((rows,), jnp.nan), state)
+        returns = jax.lax.cond(due(i, eval_segments), play, lambda _: jnp.full((rows,), jnp.nan), state)
         last = jnp.arange(per_segment)[:, None] == per_segment - 1
         return jnp.where(last, returns[None], jnp.nan)
 

@@ -96,20 +96,16 @@ def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float
             raise ValueError(f"{key}={value!r}: must be >= 0")
     if max_episode_steps is not None and max_episode_steps < 1:
         raise ValueError(f"max_episode_steps={max_episode_steps!r}: must be >= 1")
-    scaled = (pole_mass_scale, pole_length_scale) != (1.0, 1.0)
+    if name not in BUILTIN and (pole_mass_scale, pole_length_scale) != (1.0, 1.0):
+        raise ValueError(f"env={name!r} has no pole to scale (pole_mass_scale, pole_length_scale: built-in tasks only)")
     if name in BUILTIN:
         kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
         env = BUILTIN[name](pole_mass_scale=pole_mass_scale, pole_length_scale=pole_length_scale, **kwargs)
     elif name.startswith(gymnax_env.PREFIX):
-        env = gymnax_env.make_gymnax(name[len(gymnax_env.PREFIX):], max_episode_steps, pole_mass_scale,
-                                     pole_length_scale)
+        env = gymnax_env.make_gymnax(name[len(gymnax_env.PREFIX):], max_episode_steps)
     elif name.startswith(brax_env.PREFIX):
-        if scaled:
-            raise ValueError(f"env={name!r} is a Brax task: it has no pole to scale here")
         env = brax_env.make_brax(name, backend, max_episode_steps)
     else:
-        if scaled:
-            raise ValueError(f"env={name!r} is a registered env: it has no pole to scale")
         env = _REGISTERED[name]()
         if not isinstance(env, Env):
             raise TypeError(f"env={name!r}: its make_fn returned a {type(env).__name__}, not an envs.Env")

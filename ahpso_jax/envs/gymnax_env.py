@@ -53,15 +53,12 @@ def check_id(env_id: str) -> None:
                           + ", ".join(PREFIX + e for e in registered()))
 
 
-def make_gymnax(env_id: str, max_episode_steps: int | None = None, pole_mass_scale: float = 1.0,
-                pole_length_scale: float = 1.0) -> Env:
-    """`gymnax.make(env_id)` through `from_gymnax`; the pole keywords must be 1 (no pole here)."""
+def make_gymnax(env_id: str, max_episode_steps: int | None = None) -> Env:
+    """`gymnax.make(env_id)` through `from_gymnax`."""
     import gymnax
 
     name = PREFIX + env_id
     check_id(env_id)
-    if (pole_mass_scale, pole_length_scale) != (1.0, 1.0):
-        raise ConfigError(f"env={name!r} has no pole to scale (pole_mass_scale, pole_length_scale must be 1)")
     try:
         gym_env, params = gymnax.make(env_id)
     except Exception as err:  # an env that needs what is not here
