@@ -20,6 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.algos import registry
+from ahpso_jax.algos.networks import ACTIVATIONS
 from ahpso_jax import envs
 from ahpso_jax.errors import ConfigError
 from ahpso_jax.swarm.ahpso import AHPSOConfig
@@ -84,6 +85,7 @@ class NetworkConfig:
     actor_hidden: List[int] = field(default_factory=lambda: [64])  # the paper: one hidden layer
     critic_hidden: List[int] = field(default_factory=lambda: [64])
     init_log_std: float = 0.0  # continuous actions only, in log env units
+    activation: str = "tanh"  # the hidden layers' (actor and critic): tanh | relu | swish
 
     SWEEPABLE: ClassVar[tuple] = ()
 
@@ -91,6 +93,8 @@ class NetworkConfig:
     def check(n) -> None:
         for key in ("actor_hidden", "critic_hidden"):
             _require(all(w >= 1 for w in n[key]), f"network.{key}={list(n[key])} must be positive widths")
+        _require(n.activation in ACTIVATIONS,
+                 f"network.activation={n.activation!r} is not an activation; valid: {', '.join(ACTIVATIONS)}")
 
 
 @dataclass
@@ -267,7 +271,9 @@ class Config:
 
 
 def _env_defaults(env: str) -> DictConfig:
-    path = resources.files("ahpso_jax").joinpath("configs", f"{env}.yaml")
+    """configs/<env>.yaml; `gymnax/<id>` and `brax/<name>` read configs/gymnax/<id>.yaml and so on."""
+    *folders, name = env.split("/")
+    path = resources.files("ahpso_jax").joinpath("configs", *folders, f"{name}.yaml")
     return OmegaConf.create(path.read_text()) if path.is_file() else OmegaConf.create({})
 
 

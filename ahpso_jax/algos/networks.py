@@ -4,6 +4,10 @@ The actor and critic are separate modules with separate parameter pytrees, so
 the swarm can treat the actor alone as a particle. The paper's actor has one
 hidden layer and a tanh output (section 5.2); widths and depth are config.
 
+Hidden layers use `ACTIVATIONS[network.activation]` (tanh by default, as the paper
+and PureJaxRL; relu and swish for the per-task settings that use them). The
+continuous head's output squash stays tanh whatever the hidden activation.
+
 Continuous head: a Gaussian whose mean is `low + (high - low) * (tanh(z) + 1) / 2`
 (the paper's tanh output, scaled to the action bounds) and whose log-std is a
 learned, state-independent vector. Samples are not squashed: the environment
@@ -89,6 +93,9 @@ def dense_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_typ
     return _matmul(lhs, rhs)
 
 
+ACTIVATIONS = {"tanh": jnp.tanh, "relu": jax.nn.relu, "swish": jax.nn.swish}
+
+
 def orthogonal(scale: float):
     """Flax's orthogonal initializer, computed one matrix at a time under `jax.vmap`.
 
@@ -162,12 +169,13 @@ class Actor(nn.Module):
     init_log_std: float = 0.0
     dot_general: Callable = dense_dot
     normalize_obs: bool = False
+    activation: str = "tanh"  # a key of ACTIVATIONS
 
     @nn.compact
     def __call__(self, obs):
         x = normalized(self, obs) if self.normalize_obs else obs
         for width in self.hidden:
-            x = jnp.tanh(_dense(width, np.sqrt(2), self.dot_general)(x))
+            x = ACTIVATIONS[self.activation](_dense(width, np.sqrt(2), self.dot_general)(x))
         if self.num_actions is not None:
             return _dense(self.num_actions, 0.01, self.dot_general)(x)
         z = jnp.tanh(_dense(self.action_size, 0.01, self.dot_general)(x))
@@ -179,12 +187,13 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     hidden: Sequence[int]
     normalize_obs: bool = False
+    activation: str = "tanh"  # a key of ACTIVATIONS
 
     @nn.compact
     def __call__(self, obs):
         x = normalized(self, obs) if self.normalize_obs else obs
         for width in self.hidden:
-            x = jnp.tanh(_dense(width, np.sqrt(2))(x))
+            x = ACTIVATIONS[self.activation](_dense(width, np.sqrt(2))(x))
         return _dense(1, 1.0)(x)[..., 0]
 
 
@@ -246,8 +255,10 @@ def make_actor(env, network_cfg, normalize_obs: bool = False) -> Actor:
         action_high=env.action_high,
         init_log_std=network_cfg.init_log_std,
         normalize_obs=normalize_obs,
+        activation=network_cfg.activation,
     )
 
 
 def make_critic(network_cfg, normalize_obs: bool = False) -> Critic:
-    return Critic(hidden=tuple(network_cfg.critic_hidden), normalize_obs=normalize_obs)
+    return Critic(hidden=tuple(network_cfg.critic_hidden), normalize_obs=normalize_obs,
+                  activation=network_cfg.activation)
