@@ -45,7 +45,8 @@ def load_policy(run_dir, seed_index: int = 0):
     ones), in the environment's own units: an `int` for `cartpole` and
     `cartpole_mjx`, a float array of shape (1,) in [-3, 3] for
     `inverted_pendulum`. Accepts one observation `(obs_size,)` or a batch
-    `(n, obs_size)`; there is no observation normalisation to apply.
+    `(n, obs_size)`, raw from the environment: a run trained with `ppo.normalize_obs` carries
+    its observation statistics in the params, and the policy applies them.
     """
     cfg, params = _load(Path(run_dir))
     env = make_env(cfg)

@@ -23,7 +23,8 @@ pytestmark = pytest.mark.xdist_group("checkpoints")  # one worker: the tests sha
 TIMEOUT = 300
 # two seeds (sharded over the two host devices), a checkpoint every few segments, many chunks
 RUNS = {
-    "ppo": ["algo=ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=5"],
+    # ppo's runs normalise observations: the running statistics are resumed exactly too
+    "ppo": ["algo=ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=5", "ppo.normalize_obs=true"],
     "ahpso_ppo": ["algo=ahpso_ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=2",
                   "swarm.iterations=5"],
     "ddpg": ["algo=ddpg", "env=cartpole", "total_timesteps=40960", "checkpoint_every=10"],
