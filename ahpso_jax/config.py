@@ -254,9 +254,13 @@ class Config:
     # eval_return; not training data, not counted as env steps); 0: none. ahpso_ppo: whole cycles
     eval_every: int = 0
     run_dir: Optional[str] = None  # None: runs/<env>-<algo>-<time>-s<seed>-<4 hex>
-    # segments (PPO iterations, AHPSO-PPO cycles) per checkpoint; None: a tenth of the run
-    # (rounded up); 0: no checkpoints (the run is one call)
+    # segments (PPO iterations, AHPSO-PPO cycles) per checkpoint; None: one after each minute of
+    # training (train.CHECKPOINT_SECONDS; a shorter run writes none); 0: none. The numbers do not
+    # depend on it (training.chunk_local)
     checkpoint_every: Optional[int] = None
+    # JAX's persistent compilation cache (compile_cache.py): None: the per-user directory
+    # (~/.cache/ahpso_jax/xla); a path; false: off. A second run of a config loads its programs
+    compile_cache: Optional[str] = None
     keep_checkpoints: int = 2  # the newest this many are kept in <run_dir>/checkpoints/
     logger: str = "none"  # none | tensorboard: event files in the run directory, written at each chunk
     progress: bool = True
@@ -372,7 +376,7 @@ def _check_run(cfg) -> None:
     _require(cfg.eval_episodes >= 1, f"eval_episodes={cfg.eval_episodes} must be >= 1")
     _require(cfg.eval_every >= 0, f"eval_every={cfg.eval_every} must be >= 0 (0: no evaluations during training)")
     _require(cfg.checkpoint_every is None or cfg.checkpoint_every >= 0,
-             f"checkpoint_every={cfg.checkpoint_every} must be >= 0 (0: no checkpoints; null: a tenth of the run)")
+             f"checkpoint_every={cfg.checkpoint_every} must be >= 0 (0: no checkpoints; null: one a minute)")
     _require(cfg.keep_checkpoints >= 1, f"keep_checkpoints={cfg.keep_checkpoints} must be >= 1")
     _require(cfg.logger in LOGGERS, f"logger={cfg.logger!r} is not a logger; valid: {', '.join(LOGGERS)}")
     _require(cfg.max_episode_steps is None or cfg.max_episode_steps >= 1,

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from omegaconf import OmegaConf
 
-from ahpso_jax import host_devices
+from ahpso_jax import compile_cache, host_devices
 from ahpso_jax.algos import registry
 from ahpso_jax.run import checkpoint as checkpoint_lib
 from ahpso_jax.run import distributed
@@ -42,6 +42,48 @@ CHECKED_METRICS = ("policy_loss", "value_loss", "return_mean")
 # a value loss this many times the squared return scale is a run diverging without a NaN (e.g.
 # ppo.lr=1e6: value loss ~1e14 at returns ~10); a learning run's stays within a few times it
 DIVERGENCE_METRICS, DIVERGENCE_FACTOR = ("value_loss", "critic_loss"), 1e4
+# The run is cut into calls of the chunk program between which the host reports progress: each
+# call runs about SECONDS_PER_CALL of training (the count adapts to the measured pace; the numbers
+# do not depend on it: training.chunk_local). Checkpoints by default every CHECKPOINT_SECONDS.
+SECONDS_PER_CALL = 1.0
+CHECKPOINT_SECONDS = 60.0
+
+
+class Calls:
+    """How many segments the next call runs, and whether a checkpoint follows it.
+
+    `checkpoint_every`: N segments (each call stops at the next multiple of N), 0 (never), or None:
+    after the first call that ends CHECKPOINT_SECONDS or more after the last checkpoint (a run
+    shorter than that writes none). Every process of a multi-process run takes process 0's
+    decisions (`decide` broadcasts them), so that all of them make the same calls.
+    """
+
+    def __init__(self, max_count: int, num_segments: int, checkpoint_every: int | None, now: float):
+        self.max_count, self.num_segments, self.every = max_count, num_segments, checkpoint_every
+        self.seconds_per_segment = None  # unknown before the first call: it runs one segment
+        self.last_checkpoint = now
+
+    def count(self, done: int) -> int:
+        n = 1 if self.seconds_per_segment is None else int(SECONDS_PER_CALL / max(self.seconds_per_segment, 1e-9))
+        n = min(max(n, 1), self.max_count, self.num_segments - done)
+        if self.every:
+            n = min(n, self.every - done % self.every)
+        return int(distributed.broadcast(np.int32(n)))
+
+    def took(self, count: int, seconds: float) -> None:
+        self.seconds_per_segment = seconds / count
+
+    def checkpoint_now(self, done: int, now: float) -> bool:
+        if done >= self.num_segments or self.every == 0:
+            due = False
+        elif self.every:
+            due = done % self.every == 0
+        else:
+            due = now - self.last_checkpoint >= CHECKPOINT_SECONDS
+        due = bool(distributed.broadcast(np.int32(due)))
+        if due:
+            self.last_checkpoint = now
+        return due
 
 
 class Interrupted(Exception):
@@ -114,7 +156,7 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
     reads the checkpoint and broadcasts it)."""
     main = distributed.is_main()
     progress = Progress(enabled=cfg.progress and main)
-    trainer = make_train(cfg, progress=progress)
+    trainer = make_train(cfg)  # its chunk program reports nothing: progress is reported between calls
     if distributed.multi_process() and trainer.num_rows % len(jax.devices()):
         raise config_lib.ConfigError(
             f"num_seeds={cfg.num_seeds} gives {trainer.num_rows} rows, which must be a multiple of the "
@@ -122,18 +164,20 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
     keys = seed_keys(cfg)
     seeds = sweep_lib.row_seeds(cfg)  # one per row: the seeds, once per sweep setting
     swept = {k: v.tolist() for k, v in sweep_lib.row_values(cfg).items()}  # metrics.csv columns
-    n_segments, chunk = trainer.num_segments, trainer.segments_per_chunk
+    n_segments = trainer.num_segments
 
     t0 = time.perf_counter()
     options = compiler_options()
     carry = jax.jit(trainer.init).lower(keys).compile(options)(keys)
-    # the carry is donated: each chunk's state is written over the last one's
-    run_chunk = jax.jit(trainer.run_chunk, donate_argnums=0).lower(carry, jnp.int32(0)).compile(options)
+    # the carry is donated: each call's state is written over the last one's
+    i32 = jnp.int32(0)
+    run_chunk = jax.jit(trainer.run_chunk, donate_argnums=0).lower(carry, i32, i32).compile(options)
     finish = jax.jit(trainer.finish).lower(carry, keys).compile(options)
     compile_time = time.perf_counter() - t0
 
     history = History(trainer.num_iterations, n_segments, trainer.num_rows, trainer.steps_per_iteration)
-    checkpointing = chunk < n_segments  # checkpoint_every=0, or one chunk for the whole run: nothing to resume from
+    # checkpoint_every=0, or as many segments as the run: nothing to resume from
+    checkpointing = cfg.checkpoint_every is None or 0 < cfg.checkpoint_every < n_segments
     checkpoints = None
     if checkpointing and main:
         checkpoints = checkpoint_lib.Checkpoints(run_dir / "checkpoints", cfg.keep_checkpoints,
@@ -166,34 +210,37 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
     progress.begin(n_segments, unit=registry.get(cfg.algo).unit, done=history.segments_done,
                    elapsed=history.elapsed())
     t_resumed, elapsed_before = time.perf_counter(), history.elapsed()
+    calls = Calls(trainer.segments_per_chunk, n_segments, cfg.checkpoint_every if checkpointing else 0, t_resumed)
     diverged = False  # warned once a run
     try:
         with _stop_requests() as stop:
             while history.segments_done < n_segments:
                 t_chunk = time.perf_counter()
-                carry, chunk_metrics = run_chunk(carry, jnp.int32(history.segments_done))  # dispatched
+                count = calls.count(history.segments_done)
+                carry, chunk_metrics = run_chunk(carry, jnp.int32(history.segments_done), jnp.int32(count))
                 if checkpoints is not None:
-                    checkpoints.settle()  # the last chunk's checkpoint, finished while this one computes
-                chunk_metrics = distributed.gather(chunk_metrics)  # waits for the chunk
-                segments = min(chunk, n_segments - history.segments_done)
-                history.record_times(progress.times)
-                history.segment_times[history.segments_done + segments - 1] = \
-                    elapsed_before + time.perf_counter() - t_resumed
-                first, last = history.add(chunk_metrics, segments)
+                    checkpoints.settle()  # the last checkpoint, finished while this call computes
+                chunk_metrics = distributed.gather(chunk_metrics)  # waits for the call
+                now = time.perf_counter()
+                calls.took(count, now - t_chunk)
+                history.segment_times[history.segments_done + count - 1] = elapsed_before + now - t_resumed
+                first, last = history.add(chunk_metrics, count)
                 metrics, shared = history.columns()
+                progress(history.segments_done - 1, metrics["return_mean"][last - 1],
+                         float(shared["env_steps"][last - 1].sum()))
                 if main:
                     run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, first, last, swept=swept)
                 if log is not None:
                     steps = float(np.sum(shared["env_steps"][last - 1] - (shared["env_steps"][first - 1] if first else 0)))
-                    log.write(metrics, shared, first, last, steps / max(time.perf_counter() - t_chunk, 1e-9))
+                    log.write(metrics, shared, first, last, steps / max(now - t_chunk, 1e-9))
                 _check_finite(history, first, last, distributed.gather(trainer.params_of(carry.state)), run_dir)
                 if not diverged and main:
                     diverged = _warn_divergence(history, first, last)
-                if checkpointing:
+                if calls.checkpoint_now(history.segments_done, time.perf_counter()):
                     state = [np.array(x) for x in jax.tree.leaves(distributed.gather(carry))]
                     if main:
                         checkpoints.save(history.segments_done, state, history.state())
-                # process 0's Ctrl-C stops every process after the same chunk
+                # process 0's Ctrl-C stops every process after the same call
                 if distributed.broadcast(np.int32(len(stop))) and history.segments_done < n_segments:
                     raise Interrupted(f"Ctrl-C after segment {history.segments_done} of {n_segments}")
         final_returns = np.asarray(distributed.gather(finish(carry, keys)))
@@ -218,7 +265,7 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
     summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
     run_dir_lib.write_summary(run_dir / "summary.json", summary)
     if checkpoints is not None:  # a complete run's result is its files; its checkpoints (DDPG: its buffers) go
-        shutil.rmtree(run_dir / "checkpoints")
+        shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
     return summary
 
 
@@ -327,13 +374,15 @@ def _parse(argv: list[str]):
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__.strip() + "\n\nKeys (defaults):\n" + config_lib.describe())
+        print(__doc__.strip() + "\n\nKeys (defaults):\n" + config_lib.describe()
+              + f"\n\nCompiled programs are kept in {compile_cache.default_dir()} (compile_cache=PATH, or false)")
         return 0
     try:
         cfg, run_dir, resume = _parse(argv)
         # JAX has not started yet (nothing above touches a device): the devices and threads for these rows
         one_process = cfg.distributed.coordinator is None and cfg.distributed.num_processes == 1
         host_devices.split_cpu(len(sweep_lib.row_seeds(cfg)) if one_process else None)
+        compile_cache.enable(cfg.compile_cache)
         summary = run(cfg, run_dir, resume=resume)
     except config_lib.ConfigError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -3,11 +3,12 @@
 `train` takes one PRNG key per seed (a leading seed axis, sharded over the
 devices by `seed_keys`) and returns the final learner state, the stacked
 per-iteration metrics `[iterations, seeds]` and the final deterministic
-evaluation `[seeds, eval_episodes]`. The CLI runs the same thing in chunks of
-`checkpoint_every` segments (`init`, `run_chunk`, `finish`: one compiled chunk
-program called once per chunk) so that it can checkpoint between them. Each device runs its share of the seeds
+evaluation `[seeds, eval_episodes]`. The CLI runs the same thing in calls of a
+few segments each (`init`, `run_chunk`, `finish`: one compiled chunk program,
+called again and again) so that it can report progress and checkpoint between
+them. Each device runs its share of the seeds
 (`shard_map`); inside, one `lax.scan` runs the segments, and each segment runs
-for all of the device's seeds *inside* the scan body, so the progress callback
+for all of the device's seeds *inside* the scan body, so `train`'s progress callback
 fires once per segment for all seeds, not once per seed. The seeds of a device
 are vmapped, or, with `deterministic_batching`, run one after another
 (`map_seeds`), which makes every seed's numbers independent of the seeds
@@ -20,7 +21,8 @@ values ride in the carry and the algorithm is built, inside the trace, from a
 config view holding them, so the whole grid is one compiled program.
 
 Nothing here touches files or the clock; the only host round-trip is the
-optional `progress` callback (`jax.debug.callback`, unordered).
+optional `progress` callback of `train` (`jax.debug.callback`, unordered). The
+chunk program has none: the CLI reports between calls.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices: a synchron
 STEPS_PER_REPORT = 16384
 EVAL_KEY = 0xE7A1  # `eval_every`'s start states: fold_in(PRNGKey(EVAL_KEY), segment), shared by all rows
 MIN_PROGRESS_REPORTS = 16
+CALLS_AT_LEAST = 16  # the CLI runs a run in at least this many calls of the chunk program (train.py)
 
 
 class Carry(NamedTuple):
@@ -60,9 +63,10 @@ class Carry(NamedTuple):
 class Trainer(NamedTuple):
     train: Callable  # keys [S] -> (state, metrics [I, S], final_returns [S, E]): the whole run
     train_one: Callable  # key -> (state, metrics [I], final_returns [E]), with cfg's own values (no sweep)
-    # the same run in chunks of `segments_per_chunk` segments, for checkpoints (train.py):
+    # the same run in calls of up to `segments_per_chunk` segments, for progress and checkpoints (train.py):
     init: Callable  # keys [S] -> Carry
-    run_chunk: Callable  # (Carry, first segment: int32 scalar) -> (Carry, metrics [segments_per_chunk * per_segment, S])
+    run_chunk: Callable  # (Carry, first segment, count <= segments_per_chunk: int32 scalars)
+    #                      -> (Carry, metrics [segments_per_chunk * per_segment, S], zeros past count)
     finish: Callable  # (Carry, keys [S]) -> final_returns [S, E]
     env: envs.Env
     actor: networks.Actor
@@ -121,13 +125,11 @@ def map_seeds(f: Callable, xs):
     return jax.tree.map(lambda o: o[:n], out)
 
 
-def segments_per_chunk(cfg, num_segments: int) -> int:
-    """Segments per compiled call (and per checkpoint): `checkpoint_every`; when that is None,
-    a tenth of the run, rounded up; the whole run when it is 0 (no checkpoints)."""
-    n = cfg.checkpoint_every
-    if n is None:
-        n = -(-num_segments // 10)
-    return num_segments if n == 0 or n >= num_segments else n
+def segments_per_chunk(num_segments: int) -> int:
+    """The most segments one call of the chunk program runs (the length of its metrics buffer):
+    a CALLS_AT_LEAST-th of the run, rounded up. The host picks each call's count up to it
+    (train.py: by time, and to stop at a checkpoint)."""
+    return max(1, -(-num_segments // CALLS_AT_LEAST))
 
 
 def progress_every(num_segments: int, env_steps_per_row: int, sharded: bool) -> int:
@@ -185,11 +187,13 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
     while no episode has ended), `env_steps` the real env steps so far (PPO's
     and the swarm's) of all seeds together.
 
-    `train` is the run as one program. `init`, `run_chunk` (called with first
-    segment 0, N, 2N, ...) and `finish` are the same run cut into chunks of N =
-    `segments_per_chunk(cfg, ...)` segments, the last chunk padded with skipped
-    segments (their metrics are zeros): one compiled chunk program serves every
-    chunk, and a run resumed from a checkpoint runs the very same calls.
+    `train` is the run as one program. `init`, `run_chunk` and `finish` are the
+    same run cut into calls: `run_chunk(carry, first, count)` runs segments
+    `first .. first + count - 1`, any count up to `segments_per_chunk`, and has
+    no host callback (so JAX's persistent cache can keep it). One compiled
+    chunk program serves every call, and the numbers are the same bit for bit
+    however a run is cut (`chunk_local`), so a run resumed from a checkpoint,
+    or cut at other places, ends where the uninterrupted one does.
     """
     env = make_env(cfg) if env is None else envs.as_env(env)
     algo = registry.get(cfg.algo)
@@ -206,7 +210,7 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         return algo.make(env, sweep_lib.view(cfg, values), n_iterations) if values else own
 
     eval_segments = cfg.eval_every // per_segment  # 0: no evaluations during training
-    chunk_segments = segments_per_chunk(cfg, n_segments)
+    chunk_segments = segments_per_chunk(n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
     num_rows = cfg.num_seeds * sweep_lib.num_settings(cfg)
     mesh = seed_mesh(num_rows)
@@ -234,8 +238,8 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         return Carry(state, jnp.zeros(keys.shape[0], jnp.float32), values)
 
     def due(i, every):
-        """Segment `i` is every `every`-th or the run's last, and not a padded one past the end."""
-        return (((i + 1) % every == 0) | (i == n_segments - 1)) & (i < n_segments)
+        """Segment `i` is every `every`-th or the run's last."""
+        return ((i + 1) % every == 0) | (i == n_segments - 1)
 
     def report(i, metrics, swarm_steps):
         """Send the progress callback from segment `i` if it is due (every `report_every`-th and the last)."""
@@ -256,34 +260,41 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         # runs one branch, and every device takes it, as the collective in `send` needs
         jax.lax.cond(due(i, report_every), send, lambda sums: None, sums)
 
-    def chunk_local(carry, first, length):
-        """`length` segments from segment `first`; segments past the run's end are skipped."""
+    def chunk_local(carry, first, count, length, reports: bool):
+        """Segments `first` .. `first + count - 1` (`count` <= `length`, a traced value), and their
+        metrics [length * per_segment, local rows], zeros past `count`.
+
+        The segments run in a loop whose trip count XLA cannot see (`count` behind an
+        optimization barrier, as in `map_seeds`), writing into a buffer of `length` rows: the
+        compiled segment, and with it every float, is then the same whatever the chunk's length
+        or count. A seed's numbers do not depend on how a run is cut into calls (the checkpoint
+        cadence, a resume, the whole run as one program).
+        """
         values = carry.values
 
-        def step(state):
+        def segment(state, i):
             state, metrics = over_seeds(lambda a: algorithm(a[1]).segment(a[0]), (state, values))  # [rows, per_segment]
-            return state, jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, rows]
-
-        padded = length * (n_segments // length) != n_segments  # the last chunk runs past the end
-
-        def body(carry, j):
-            i = first + j
-            state, swarm_steps, _ = carry
-            if padded:
-                skipped = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(step, state)[1])
-                state, metrics = jax.lax.cond(i < n_segments, step, lambda s: (s, skipped), state)
-            else:
-                state, metrics = step(state)
+            metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, rows]
             if eval_segments:  # the deterministic return on fresh episodes, on every row's same start states
                 metrics["eval_return"] = evaluate_during(state, i)
+            return state, metrics
+
+        shapes = jax.eval_shape(segment, carry.state, first)[1]
+        buffer = jax.tree.map(lambda x: jnp.zeros((length,) + x.shape, x.dtype), shapes)
+
+        def body(j, loop):
+            (state, swarm_steps, _), out = loop
+            i = first + j
+            state, metrics = segment(state, i)
             if "env_steps_swarm_phase" in metrics:  # float: a display count
                 swarm_steps = swarm_steps + metrics["env_steps_swarm_phase"].sum(0).astype(jnp.float32)
-            if progress is not None:
+            if reports:
                 report(i, metrics, swarm_steps)
-            return Carry(state, swarm_steps, values), metrics
+            out = jax.tree.map(lambda o, x: jax.lax.dynamic_update_index_in_dim(o, x, j, 0), out, metrics)
+            return Carry(state, swarm_steps, values), out
 
-        carry, metrics = jax.lax.scan(body, carry, jnp.arange(length))
-        return carry, flatten(metrics)  # [length * per_segment, local rows]
+        carry, out = jax.lax.fori_loop(0, jax.lax.optimization_barrier(count), body, (carry, buffer))
+        return carry, flatten(out)  # [length * per_segment, local rows]
 
     def evaluate_during(state, i):
         """`eval_return` [per_segment, local rows]: NaN but on the last iteration of every
@@ -305,14 +316,15 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         return over_seeds(lambda a: finish(*a), (carry.state, split_keys(keys)[1]))
 
     def train_local(keys):
-        carry, metrics = chunk_local(init_local(keys), jnp.int32(0), n_segments)
+        carry, metrics = chunk_local(init_local(keys), jnp.int32(0), jnp.int32(n_segments), n_segments,
+                                     reports=progress is not None)
         return carry.state, metrics, finish_local(carry, keys)
 
     rows, per_iteration, scalar = (jax.sharding.PartitionSpec("seed"), jax.sharding.PartitionSpec(None, "seed"),
                                    jax.sharding.PartitionSpec())
     init_rows = wiring.wrap(init_local, rows, rows)
-    chunk_rows = wiring.wrap(lambda carry, first: chunk_local(carry, first, chunk_segments), (rows, scalar),
-                             (rows, per_iteration))
+    chunk_rows = wiring.wrap(lambda carry, first, count: chunk_local(carry, first, count, chunk_segments, False),
+                             (rows, scalar, scalar), (rows, per_iteration))
     finish_rows = wiring.wrap(finish_local, (rows, rows), rows)
     train_rows = wiring.wrap(train_local, rows, (rows, per_iteration, rows))
 
@@ -331,9 +343,9 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         check(keys)
         return init_rows(keys)
 
-    def run_chunk(carry, first):
+    def run_chunk(carry, first, count):
         traces.append("chunk")
-        return chunk_rows(carry, jnp.asarray(first, jnp.int32))
+        return chunk_rows(carry, jnp.asarray(first, jnp.int32), jnp.asarray(count, jnp.int32))
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)

@@ -216,7 +216,7 @@ def test_unwritable_run_dir_fails_before_compiling(tmp_path):
     (["resume=nowhere"], "error: resume='nowhere' is not a run directory (no config.yaml)"),
     (["resume=done"], "error: resume='done' is a complete run; there is nothing to resume"),
     (["resume=done", "seed=3"], "error: resume= continues a run with its saved config; seed cannot be changed "
-                                "(only progress, logger, distributed can)"),
+                                "(only progress, logger, distributed, compile_cache, checkpoint_every can)"),
 ])
 def test_bad_resume_is_one_line(tmp_path, args, message):
     (tmp_path / "done").mkdir()

@@ -1,5 +1,7 @@
 """One program per run: determinism, tracing once, seeds as a vmapped axis."""
 
+import csv
+
 import jax
 import numpy as np
 import pytest
@@ -90,3 +92,31 @@ def test_eval_every_scores_the_actor_on_shared_fresh_episodes(algo):
         expected = float(evaluate(params, key, cfg.eval_episodes).returns.mean())
         np.testing.assert_allclose(evals[-1, seed], expected, rtol=1e-5)
     assert "eval_return" not in run_tiny()[1][1]
+
+
+@pytest.mark.parametrize("overrides", [
+    ["env=inverted_pendulum", "algo=ppo", "total_timesteps=22528"],  # 11 iterations: calls of 3 leave 2 over
+    ["env=cartpole", "algo=ahpso_ppo", "total_timesteps=10240", "swarm.iterations=3", "swarm.num_particles=4"],
+], ids=["pendulum-ppo", "cartpole-ahpso_ppo"])
+def test_a_seeds_numbers_do_not_depend_on_how_the_run_is_cut(tmp_path, overrides):
+    """The CLI cuts a run into calls of the chunk program (by time, and at checkpoints). With
+    `checkpoint_every` 0, 1 and the default, a seed's metrics, final returns and params are
+    the same bit for bit. (A padded last chunk once changed the pendulum's floats from iteration
+    4.) `train`, the run as one program, is another XLA program (init, loop and evaluation
+    compiled together): its last bits may differ.)"""
+    import chex
+
+    from ahpso_jax.run import run_dir as run_dir_lib
+    from ahpso_jax.train import run
+
+    base = overrides + ["eval_episodes=2", "progress=false"]
+    runs = {}
+    for every in ("0", "1", "null"):
+        summary = run(config.load(base + [f"checkpoint_every={every}"]), tmp_path / every)
+        rows = [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(open(tmp_path / every / "metrics.csv"))]
+        runs[every] = (rows, summary["final_return"], run_dir_lib.load_params(tmp_path / every / run_dir_lib.PARAMS_FILE))
+    rows, final, params = runs["0"]
+    assert len(rows) == training.sizes(config.load(base))[0] > 3
+    for every, (other_rows, other_final, other_params) in runs.items():
+        assert other_rows == rows and other_final == final, every
+        chex.assert_trees_all_equal(other_params, params)

@@ -32,7 +32,7 @@ import orbax.checkpoint as ocp
 from omegaconf import OmegaConf
 
 # keys that cannot change a run's numbers: `resume=` accepts them, the fingerprint ignores them
-RESUMABLE_KEYS = ("progress", "logger", "distributed")
+RESUMABLE_KEYS = ("progress", "logger", "distributed", "compile_cache", "checkpoint_every")
 MANIFEST = "sha256.json"  # our digests of the files orbax wrote, checked before orbax reads them
 
 
