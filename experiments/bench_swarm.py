@@ -32,7 +32,7 @@ import numpy as np
 from ahpso_jax import swarm
 from ahpso_jax.swarm import AHPSOConfig, PSOConfig, ahpso, pso
 from ahpso_jax.swarm.state import run
-from ahpso_jax.swarm.trig import cos_2pi  # XLA's CPU cos is a scalar call: see trig.py
+from ahpso_jax.kernels.trig import cos_2pi  # XLA's CPU cos is a scalar call: see trig.py
 
 RESULTS = Path(__file__).parent / "results"
 

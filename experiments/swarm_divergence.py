@@ -22,7 +22,7 @@ import numpy as np
 
 from ahpso_jax.swarm import AHPSOConfig, PSOConfig, ahpso, pso
 from ahpso_jax.swarm.state import tell
-from ahpso_jax.swarm.trig import cos_2pi
+from ahpso_jax.kernels.trig import cos_2pi
 
 RESULTS = Path(__file__).parent / "results"
 DIM, START = 30, 3.0

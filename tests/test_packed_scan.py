@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ahpso_jax.algos import packed_scan
+from ahpso_jax.kernels import packed_scan
 
 
 def _step(carry, x):

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ahpso_jax.swarm import philox, trig
+from ahpso_jax.kernels import philox, trig
 
 # Random123's known-answer vectors for philox2x32_10: key, counter, output.
 KAT = [

@@ -8,6 +8,7 @@ import pytest
 
 from ahpso_jax import envs
 from ahpso_jax.algos import networks, ppo
+from ahpso_jax.kernels import dots
 
 
 def gae_reference(rewards, values, next_values, terminated, truncated, gamma, lam):
@@ -102,7 +103,7 @@ def test_dense_dot_gradients_equal_the_plain_dots():
     plain = networks.Actor(hidden=(64, 64), num_actions=2, dot_general=jax.lax.dot_general)
     ours = plain.clone(dot_general=networks.dense_dot)
     params = plain.init(jax.random.PRNGKey(0), jnp.zeros(4))
-    assert networks.FEW_ROWS == 16
+    assert dots.FEW_ROWS == 16
     for shape in ((128, 4), (8, 16, 4), (4, 4), (1, 16, 4)):
         obs = jax.random.normal(jax.random.PRNGKey(1), shape)
         np.testing.assert_allclose(np.asarray(ours.apply(params, obs)), np.asarray(plain.apply(params, obs)),

@@ -196,7 +196,7 @@ def test_ahpso_as_written_diverges_unbounded_and_toward_better_does_not():
     """docs/ahpso.md, "Divergence": eq 15 pushes the better GP particle away from its peer with no
     random factor, and Table 1's first w, c1, c2 are outside PSO's stability region, so an
     unbounded swarm flies apart (30-D Rastrigin from x0 = 3). `eq15_toward_better` keeps it bounded."""
-    from ahpso_jax.swarm.trig import cos_2pi
+    from ahpso_jax.kernels.trig import cos_2pi
 
     rastrigin_poly = lambda x: 10.0 * x.size + jnp.sum(x**2 - 10.0 * cos_2pi(x))
     x0 = jnp.full((30,), 3.0)
@@ -305,7 +305,7 @@ def test_pso_move_is_eq_6_with_clercs_constants_and_the_confinement_by_hand():
     """Plain PSO's move written out in numpy: eq 6 with Clerc-Kennedy's w = 0.7298, c1 = c2 = 1.49618,
     r1 and r2 per particle and dimension (the move's own Philox draws), the velocity clamp of eq 7,
     and SPSO 2011's confinement (a coordinate past a wall is put on it, its velocity -0.5 v)."""
-    from ahpso_jax.swarm import philox
+    from ahpso_jax.kernels import philox
 
     cfg = pso.PSOConfig(num_particles=6, v_max=0.3, x_min=-1.0, x_max=1.0)
     assert (cfg.w, cfg.c1, cfg.c2) == (0.7298, 1.49618, 1.49618)

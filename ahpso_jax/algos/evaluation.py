@@ -28,7 +28,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from ahpso_jax.algos import networks, packed_scan
+from ahpso_jax import kernels
+from ahpso_jax.algos import networks
 from ahpso_jax.envs import Env
 
 # Steps per chunk, chosen by experiments/bench_hybrid.py's sweep (its results: docs/performance.md).
@@ -121,7 +122,7 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
         def run_chunk(carry):
             episode, c, rows = carry
             xs = None if noise is None else jax.lax.dynamic_slice_in_dim(noise, c * chunk, chunk)
-            episode, chunk_rows = packed_scan.scan(step, episode, xs, length=chunk)  # the carry packed: cheaper steps
+            episode, chunk_rows = kernels.scan(step, episode, xs, length=chunk)  # the carry packed: cheaper steps
             if record:
                 rows = jax.tree.map(lambda buf, r: jax.lax.dynamic_update_slice_in_dim(buf, r, c * chunk, 0),
                                     rows, chunk_rows)

@@ -66,7 +66,7 @@ import optax
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from ahpso_jax import swarm
+from ahpso_jax import kernels, swarm
 from ahpso_jax.algos import networks, ppo
 from ahpso_jax.envs import Env
 from ahpso_jax.algos.evaluation import Episodes, make_evaluate
@@ -165,8 +165,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     s = cfg.swarm
     ppo_init, ppo_iteration = ppo.make_ppo(env, cfg, num_iterations)
     learning_rate = ppo.learning_rate(cfg.ppo, num_iterations)
-    # each particle has its own weights: many tiny matmuls, summed pairwise (see networks.pairwise_dot)
-    actor = networks.make_actor(env, cfg.network, cfg.ppo.normalize_obs).clone(dot_general=networks.pairwise_dot)
+    # each particle has its own weights: many tiny matmuls, summed pairwise (see kernels.pairwise_dot)
+    actor = networks.make_actor(env, cfg.network, cfg.ppo.normalize_obs).clone(dot_general=kernels.pairwise_dot)
     verified = s.accept == "verified"
     evaluate_fitness = make_evaluate(env, actor, s.deterministic, chunk_steps=chunk_steps)
     # the critic's data: fresh episodes of the adopted actor's sampling policy, the policy whose V PPO needs

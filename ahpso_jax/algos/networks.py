@@ -18,7 +18,6 @@ the mean, which is always inside the bounds.
 
 from __future__ import annotations
 
-import math
 from typing import Callable, Sequence
 
 import flax.linen as nn
@@ -26,71 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def pairwise_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
-    """`x @ kernel` as products summed pairwise: a Dense `dot_general` for many tiny per-particle matmuls.
-
-    The swarm evaluates 20 particles (x seeds), each with its own weights, on
-    one observation each: a batch of [1, k] x [k, n] products. XLA's CPU dot
-    runs those one small matmul at a time (~28 us for 160 of 64 x 2), and a
-    `sum` over k goes to its YNNPACK reduction, slower still; halving the
-    products with strided adds is one fused loop (~4 us). Same result up to
-    float summation order.
-    """
-    (lhs_contract, rhs_contract), batch = dimension_numbers
-    assert lhs_contract == (lhs.ndim - 1,) and rhs_contract == (0,) and batch == ((), ()), dimension_numbers
-    terms = lhs[..., :, None] * rhs  # [..., k, n]
-    while terms.shape[-2] > 1:
-        if terms.shape[-2] % 2:
-            terms = jnp.concatenate([terms, jnp.zeros_like(terms[..., :1, :])], axis=-2)
-        terms = terms[..., 0::2, :] + terms[..., 1::2, :]
-    return terms[..., 0, :]
-
-
-FEW_ROWS = 16
-THIN_LAYER = 4
-
-
-@jax.custom_vjp
-def _matmul(x, kernel):
-    return x @ kernel
-
-
-def _matmul_fwd(x, kernel):
-    return x @ kernel, (x, kernel)
-
-
-def _matmul_bwd(residuals, dy):
-    x, kernel = residuals
-    rows_x = x.reshape(-1, x.shape[-1])
-    # materialised x^T: an optimisation barrier keeps XLA from folding the transpose back into the dot
-    d_kernel = jax.lax.optimization_barrier(rows_x.T) @ dy.reshape(-1, dy.shape[-1])
-    return dy @ kernel.T, d_kernel
-
-
-_matmul.defvjp(_matmul_fwd, _matmul_bwd)
-
-
-def dense_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
-    """`x @ kernel` for the trained networks' Dense layers, with a weight gradient XLA:CPU runs fast.
-
-    Autodiff writes a Dense layer's weight gradient as x^T dy, one dot contracting both operands'
-    leading (row) axis. XLA:CPU leaves that dot to Eigen rather than YNNPACK, and at PPO's sizes it
-    ran slowly (profiled with `jax.profiler`; docs/performance.md). Here the backward pass copies
-    x^T out first and multiplies it by dy as a plain [k, rows] x [rows, n] matmul, which YNNPACK
-    runs: a faster update step. Same values up to float summation order (~1e-7).
-    The forward pass is the plain dot, except where a few rows meet a thin layer: a rollout's policy
-    pass over `num_envs` <= FEW_ROWS observations, through a first layer of <= THIN_LAYER inputs or
-    an output of <= THIN_LAYER logits. A YNNPACK call there costs more than its few hundred products;
-    `pairwise_dot`'s fused loop does not (it gains on 4 and 16 rows, not on 64, so larger batches
-    keep the dot, and so do the 64 x 64 layers, faster as dots even on 4 rows; the measurements:
-    docs/performance.md).
-    """
-    (lhs_contract, rhs_contract), batch = dimension_numbers
-    assert lhs_contract == (lhs.ndim - 1,) and rhs_contract == (0,) and batch == ((), ()), dimension_numbers
-    if math.prod(lhs.shape[:-1]) <= FEW_ROWS and min(rhs.shape) <= THIN_LAYER:
-        return pairwise_dot(lhs, rhs, dimension_numbers)
-    return _matmul(lhs, rhs)
+from ahpso_jax.kernels import dense_dot, pairwise_dot  # noqa: F401  (pairwise_dot: the swarm's actor)
 
 
 ACTIVATIONS = {"tanh": jnp.tanh, "relu": jax.nn.relu, "swish": jax.nn.swish}
@@ -188,13 +123,14 @@ class Critic(nn.Module):
     hidden: Sequence[int]
     normalize_obs: bool = False
     activation: str = "tanh"  # a key of ACTIVATIONS
+    dot_general: Callable = dense_dot
 
     @nn.compact
     def __call__(self, obs):
         x = normalized(self, obs) if self.normalize_obs else obs
         for width in self.hidden:
-            x = ACTIVATIONS[self.activation](_dense(width, np.sqrt(2))(x))
-        return _dense(1, 1.0)(x)[..., 0]
+            x = ACTIVATIONS[self.activation](_dense(width, np.sqrt(2), self.dot_general)(x))
+        return _dense(1, 1.0, self.dot_general)(x)[..., 0]
 
 
 # --- distributions over the actor's output -----------------------------------

@@ -35,7 +35,8 @@ import optax
 import jax.flatten_util
 from flax import struct
 
-from ahpso_jax.algos import networks, packed_scan
+from ahpso_jax import kernels
+from ahpso_jax.algos import networks
 from ahpso_jax.envs import Env, EnvState
 
 
@@ -168,7 +169,7 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         All randomness (action noise, reset states) is drawn in one batch before
         the scan, and values are computed after it, in one batch: the scan body
         is only the actor's forward pass and the physics. The env state crosses
-        steps packed (`packed_scan`).
+        steps packed on CPU (`kernels.scan`).
         """
         k_noise, k_reset = jax.random.split(key)
         noise = networks.action_noise(k_noise, (p.num_steps, p.num_envs), out_size, discrete)
@@ -189,7 +190,7 @@ def make_ppo(env: Env, cfg, num_iterations: int):
             # Only what the update needs leaves the loop: each stacked output costs a copy per step.
             return env_state, (obs, action, logp, so.reward, so.terminated, so.done, so.final_obs, so.episode_return)
 
-        return packed_scan.scan(step, env_state, xs)
+        return kernels.scan(step, env_state, xs)
 
     def update_epoch(carry, perm):
         flat, opt_state, batch, unravel_like = carry

@@ -50,7 +50,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from ahpso_jax.swarm import philox
+from ahpso_jax import kernels
+from ahpso_jax.kernels import philox
 from ahpso_jax.swarm import state as swarm_state
 from ahpso_jax.swarm.state import SwarmState
 
@@ -156,7 +157,7 @@ def sort_order(fitness: jax.Array) -> tuple[jax.Array, jax.Array]:
 
 
 def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
-    """All of a move's randomness, from Philox2x32-10 (`philox.py`).
+    """All of a move's randomness (`kernels.random_words`: Philox2x32-10 on CPU, `philox.py`).
 
     One Philox evaluation per particle and dimension gives r1, r2 and eq 19's
     coin; two per particle give its four choices; the Cauchy noise of eq 21
@@ -168,10 +169,10 @@ def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
     """
     P, D = state.positions.shape
     n_gp, _, _ = group_sizes(P)
-    w0, w1 = philox.bits(key, (P, D), stream=0)
+    w0, w1 = kernels.random_words(key, (P, D), stream=0)
 
     def choices(mutate: bool):
-        c0, c1 = philox.bits(key, (P, 2), stream=1)
+        c0, c1 = kernels.random_words(key, (P, 2), stream=1)
         u_peer, u_cp_gp, u_cp_ep, u_bp = (philox.to_unit(c[:, j]) for c in (c0, c1) for j in (0, 1))
         _, own_slot = sort_order(state.fitness)  # rank - 1: a GP particle's own slot
         if n_gp > 1:  # uniform over the other n_gp - 1 slots
@@ -182,7 +183,7 @@ def draw(key, state: SwarmState, cfg: AHPSOConfig) -> Draws:
         elite = (state.improve_streak >= cfg.elite_streak).astype(jnp.float32)
         elite = jnp.where(elite.sum() > 0, elite, 1.0)  # unused when EP is empty; keep the draw defined
         if mutate:
-            cauchy = philox.standard_cauchy(philox.to_unit(philox.bits(key, (P, D), stream=2)[0]))
+            cauchy = kernels.standard_cauchy(philox.to_unit(kernels.random_words(key, (P, D), stream=2)[0]))
         else:
             cauchy = jnp.zeros((P, D))
         return (gp_peer, jnp.minimum((u_cp_gp * n_gp).astype(jnp.int32), n_gp - 1),

@@ -10,7 +10,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ahpso_jax.swarm import philox
+from ahpso_jax import kernels
+from ahpso_jax.kernels import philox
 from ahpso_jax.swarm import state as swarm_state
 from ahpso_jax.swarm.state import SwarmState
 
@@ -35,7 +36,7 @@ class PSOConfig:
 def move(key, state: SwarmState, cfg: PSOConfig) -> SwarmState:
     """Eq 6 (r1, r2 per particle and dimension), then eq 7 within the bounds."""
     x, v = state.positions, state.velocities
-    r1, r2 = (philox.to_unit(w) for w in philox.bits(key, x.shape, stream=0))  # one Philox evaluation per element
+    r1, r2 = (philox.to_unit(w) for w in kernels.random_words(key, x.shape, stream=0))  # one Philox evaluation per element
     v = cfg.w * v + cfg.c1 * r1 * (state.pbest - x) + cfg.c2 * r2 * (state.gbest[None] - x)
     x, v = swarm_state.clip_motion(x, v, cfg.v_max, cfg.x_min, cfg.x_max)
     return state.replace(positions=x, velocities=v)

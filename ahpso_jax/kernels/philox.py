@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ahpso_jax.swarm import trig
+from ahpso_jax.kernels import trig
 
 _M = np.uint32(0xD256D193)  # Random123's Philox2x32 multiplier
 _W = np.uint32(0x9E3779B9)  # Weyl key increment
