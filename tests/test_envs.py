@@ -317,6 +317,15 @@ def test_what_the_gymnax_adapter_cannot_serve_is_refused_in_one_line():
         envs.make("gymnax/Acrobot-v1", pole_mass_scale=2.0)
     with pytest.raises(TypeError, match="expected an envs.Env"):
         envs.as_env("cartpole")
+    # a user's env whose step breaks the shapes its reset promised: named at trace time (chex)
+    from gymnax.environments import spaces as gym_spaces
+
+    echo = _box_env(gym_spaces.Box(-1.0, 1.0, (2,)))
+    grows = type(echo)()
+    grows.step_env = lambda key, state, action, params: (jnp.zeros(3), state, jnp.float32(0), jnp.bool_(False), {})
+    env = envs.as_env(grows)
+    with pytest.raises(AssertionError, match="the observation after a step"):
+        jax.eval_shape(env.step, jax.random.PRNGKey(0), env.reset(jax.random.PRNGKey(0)), jnp.zeros(2))
 
 
 def _docs_example() -> str:

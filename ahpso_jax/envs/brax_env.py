@@ -24,6 +24,8 @@ from __future__ import annotations
 import contextlib
 import warnings
 
+import chex
+
 from ahpso_jax.envs.core import Env
 from ahpso_jax.errors import ConfigError
 
@@ -79,6 +81,8 @@ def make_brax(name: str, backend: str = "mjx", max_episode_steps: int | None = N
     def core_step(state, action):
         with _quiet():
             state = brax_env.step(state, action)
+        chex.assert_shape(state.obs, (brax_env.observation_size,), custom_message=f"{name}: the observation")
+        chex.assert_rank([state.reward, state.done], 0, custom_message=f"{name}: reward and done must be scalars")
         return state, state.obs, state.reward, state.done > 0.5
 
     return Env(name=name, obs_size=int(brax_env.observation_size), action_size=int(brax_env.action_size),

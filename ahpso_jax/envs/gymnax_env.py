@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -104,7 +105,11 @@ def from_gymnax(gym_env, params=None, name: str | None = None, max_episode_steps
         if num_actions is None:
             action = jnp.reshape(action, shape)
         obs, state, reward, terminated, _ = gym_env.step_env(k_step, state, action, params)
-        return (state, key), jnp.ravel(obs).astype(jnp.float32), reward, terminated
+        obs = jnp.ravel(obs).astype(jnp.float32)
+        # a user's env that changes its observation's size, or returns a batched reward, fails here, by name
+        chex.assert_shape(obs, obs_shape, custom_message=f"{name}: the observation after a step")
+        chex.assert_rank([reward, terminated], 0, custom_message=f"{name}: reward and done must be scalars")
+        return (state, key), obs, reward, terminated
 
     obs_shape = jax.eval_shape(core_reset, jax.random.PRNGKey(0))[1].shape
     return Env(name=name, obs_size=int(obs_shape[0]), action_size=action_size, num_actions=num_actions,
