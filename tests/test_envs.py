@@ -370,27 +370,24 @@ def test_brax_names_and_backends_are_checked_in_one_line():
         config.load(["env=brax/reacher", "env_backend=x"])
 
 
-@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
-def test_a_reset_pool_env_trains(algo):
-    """The pooled-reset rollout (Brax's path) on a small env whose episodes end every few steps."""
-    import dataclasses
-
+@pytest.mark.timeout(300)
+@pytest.mark.filterwarnings("error::DeprecationWarning")  # Brax's own must not reach the user
+@pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
+def test_every_algorithm_trains_on_a_brax_task(algo):
+    """brax/inverted_pendulum (MJX), one small program each, through the reset pool (Brax's path):
+    its episodes end every few steps under a fresh policy, so each env restarts several times a
+    rollout from its pooled state."""
     from ahpso_jax import config, training
 
-    def core_reset(key):
-        x = jax.random.uniform(key, (), minval=-0.5, maxval=0.5)
-        return x, x[None]
-
-    def core_step(x, action):
-        x = x + 0.5 * action[0]
-        return x, x[None], -jnp.abs(x), jnp.abs(x) > 1.0
-
-    env = envs.Env(name="line", obs_size=1, action_size=1, num_actions=None, action_low=-1.0, action_high=1.0,
-                   max_episode_steps=8, core_reset=core_reset, core_step=core_step)
-    env = dataclasses.replace(env, reset_pool=True)
-    cfg = config.load([f"algo={algo}", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=32", "eval_episodes=2",
-                       "ddpg.warmup_steps=128", "ddpg.num_envs=8", "ddpg.batch_size=16"])
-    _, metrics, final = jax.jit(training.make_train(cfg, env=env).train)(training.seed_keys(cfg))
+    cfg = config.load([f"algo={algo}", "env=brax/inverted_pendulum", "total_timesteps=2048", "ppo.num_envs=8",
+                       "ppo.num_steps=32", "eval_episodes=2", "max_episode_steps=50", "swarm.interval=2",
+                       "swarm.num_particles=3", "swarm.iterations=2", "ddpg.warmup_steps=256", "ddpg.num_envs=8",
+                       "ddpg.batch_size=16"])
+    trainer = training.make_train(cfg)
+    assert trainer.env.reset_pool
+    _, metrics, final = jax.jit(trainer.train)(training.seed_keys(cfg))
     episodes = np.asarray(metrics["episodes"])
     assert (episodes > 8).all()  # several episodes an env an iteration: the pool was used for each reset
     assert np.isfinite(np.asarray(metrics["return_mean"])).all() and np.isfinite(np.asarray(final)).all()
+    if algo == "ahpso_ppo":
+        assert np.isfinite(np.asarray(metrics["swarm_gain"])).any()  # a phase ran on the Brax state

@@ -72,6 +72,7 @@ def make_brax(name: str, backend: str = "mjx", max_episode_steps: int | None = N
         from brax import envs as brax_envs
 
         brax_env = brax_envs.get_environment(name[len(PREFIX):], backend=backend)
+        obs_size = int(brax_env.observation_size)  # a property that runs a reset: once, quietly
 
     def core_reset(key):
         with _quiet():
@@ -81,11 +82,11 @@ def make_brax(name: str, backend: str = "mjx", max_episode_steps: int | None = N
     def core_step(state, action):
         with _quiet():
             state = brax_env.step(state, action)
-        chex.assert_shape(state.obs, (brax_env.observation_size,), custom_message=f"{name}: the observation")
+        chex.assert_shape(state.obs, (obs_size,), custom_message=f"{name}: the observation")
         chex.assert_rank([state.reward, state.done], 0, custom_message=f"{name}: reward and done must be scalars")
         return state, state.obs, state.reward, state.done > 0.5
 
-    return Env(name=name, obs_size=int(brax_env.observation_size), action_size=int(brax_env.action_size),
+    return Env(name=name, obs_size=obs_size, action_size=int(brax_env.action_size),
                num_actions=None, action_low=-1.0, action_high=1.0,
                max_episode_steps=max_episode_steps or MAX_EPISODE_STEPS, core_reset=core_reset, core_step=core_step,
                reset_pool=True)
