@@ -52,7 +52,10 @@ def _quiet():
 
 def registered() -> list[str]:
     with _quiet():
-        from brax import envs as brax_envs
+        try:
+            from brax import envs as brax_envs
+        except ImportError:
+            raise ConfigError("env=brax/...: Brax is not installed; pip install -e '.[brax]' (brax==0.14.2)") from None
 
         return sorted(brax_envs._envs)  # brax keeps its registry there; get_environment reads it
 
