@@ -152,7 +152,7 @@ def shell_time(args: list[str]) -> tuple[float, dict]:
         return wall, json.loads((Path(tmp) / "run" / "summary.json").read_text())
 
 
-def purejaxrl_anchor(folder: str, python: str, seeds: int, threads: int | None = None) -> dict:
+def purejaxrl_anchor(folder: str, python: str, seeds: int, threads: int | None = None, num_envs: int = 4) -> dict:
     """PureJaxRL's own ppo.py, unchanged, timed by `purejaxrl_anchor.py` in a subprocess (its own venv if given).
 
     `threads`: XLA:CPU's intra-op pool size (`PJRT_NPROC`); None leaves XLA's default, as a user runs it.
@@ -161,7 +161,8 @@ def purejaxrl_anchor(folder: str, python: str, seeds: int, threads: int | None =
     env = {k: v for k, v in os.environ.items() if k not in host_devices.THREADS}
     if threads is not None:
         env["PJRT_NPROC"] = str(threads)
-    out = subprocess.run([python, str(script), folder, "--seeds", str(seeds), "--repeats", str(REPEATS)], check=True,
+    out = subprocess.run([python, str(script), folder, "--seeds", str(seeds), "--repeats", str(REPEATS),
+                          "--num-envs", str(num_envs)], check=True,
                          capture_output=True, env=env, text=True, timeout=900)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
