@@ -7,8 +7,9 @@ import pytest
 
 # Many tests compile the same programs again (a killed run and its resume, solo runs beside batches):
 # JAX's persistent compilation cache, shared by the session's processes (subprocesses inherit the
-# variables), compiles each once. Programs with a host callback (the training chunks, which report
-# progress) are not cached by JAX; their init and final-evaluation programs are.
+# variables), compiles each once: the CLI's chunk program has no host callback, so JAX keeps it
+# too (a program jitted with `train`'s progress callback is not kept). Set here, it is also the
+# cache the CLI uses (compile_cache.enable leaves a set one alone).
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     import atexit
     import shutil
