@@ -7,7 +7,7 @@ evaluation `[seeds, eval_episodes]`. The CLI runs the same thing in calls of a
 few segments each (`init`, `run_chunk`, `finish`: one compiled chunk program,
 called again and again) so that it can report progress and checkpoint between
 them. Each device runs its share of the seeds
-(`shard_map`); inside, one `lax.scan` runs the segments, and each segment runs
+(`shard_map`); inside, one loop runs the segments, and each segment runs
 for all of the device's seeds *inside* the scan body, so `train`'s progress callback
 fires once per segment for all seeds, not once per seed. The seeds of a device
 are vmapped, or, with `deterministic_batching`, run one after another

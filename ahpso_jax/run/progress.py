@@ -1,4 +1,4 @@
-"""Progress display and per-iteration wall-clock, fed by a host callback."""
+"""Progress display and per-iteration wall-clock: fed between the chunk program's calls (the CLI) or by `train`'s host callback."""
 
 from __future__ import annotations
 
