@@ -391,3 +391,31 @@ def test_every_algorithm_trains_on_a_brax_task(algo):
     assert np.isfinite(np.asarray(metrics["return_mean"])).all() and np.isfinite(np.asarray(final)).all()
     if algo == "ahpso_ppo":
         assert np.isfinite(np.asarray(metrics["swarm_gain"])).any()  # a phase ran on the Brax state
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
+def test_every_algorithm_trains_on_a_users_own_env(algo):
+    """A hand-written `core.Env` (a point on a line, episodes ending every few steps), with the
+    pooled-reset rollout: every algorithm trains on it as one program."""
+    import dataclasses
+
+    from ahpso_jax import config, training
+
+    def core_reset(key):
+        x = jax.random.uniform(key, (), minval=-0.5, maxval=0.5)
+        return x, x[None]
+
+    def core_step(x, action):
+        x = x + 0.5 * action[0]
+        return x, x[None], -jnp.abs(x), jnp.abs(x) > 1.0
+
+    env = envs.Env(name="line", obs_size=1, action_size=1, num_actions=None, action_low=-1.0, action_high=1.0,
+                   max_episode_steps=8, core_reset=core_reset, core_step=core_step)
+    env = dataclasses.replace(env, reset_pool=True)
+    cfg = config.load([f"algo={algo}", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=32", "eval_episodes=2",
+                       "ddpg.warmup_steps=128", "ddpg.num_envs=8", "ddpg.batch_size=16", "swarm.interval=2",
+                       "swarm.num_particles=3", "swarm.iterations=2"])
+    _, metrics, final = jax.jit(training.make_train(cfg, env=env).train)(training.seed_keys(cfg))
+    episodes = np.asarray(metrics["episodes"])
+    assert (episodes > 8).all()  # several episodes an env an iteration: the pool was used for each reset
+    assert np.isfinite(np.asarray(metrics["return_mean"])).all() and np.isfinite(np.asarray(final)).all()
