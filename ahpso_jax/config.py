@@ -352,7 +352,12 @@ def load(overrides: list[str] | None = None) -> DictConfig:
         preset = _preset(merged_cli.preset)
         env = OmegaConf.merge(schema, preset, cli).env
         envs.check_name(env, OmegaConf.merge(schema, preset, cli).env_backend)
-        cfg = OmegaConf.merge(schema, _env_defaults(env), preset, cli)
+        defaults = _env_defaults(env)
+        if OmegaConf.merge(schema, preset, cli).algo == "ddpg" and "ppo" in defaults:
+            # a task file's PPO settings: DDPG has no observation normalisation to take from them
+            # (asked for on the command line, it is still refused)
+            defaults.ppo.pop("normalize_obs", None)
+        cfg = OmegaConf.merge(schema, defaults, preset, cli)
     except OmegaConfBaseException as err:
         raise ConfigError(_one_line(err)) from None
     validate(cfg)

@@ -207,7 +207,8 @@ def test_a_gymnax_run_is_named_flat_and_renders_without_a_pose(tmp_path, monkeyp
     from ahpso_jax.render import POSE, render_run
 
     monkeypatch.chdir(tmp_path)
-    assert train.main(["env=gymnax/Pendulum-v1", "algo=ppo", "total_timesteps=2048", "eval_episodes=2",
+    assert train.main(["env=gymnax/Pendulum-v1", "algo=ppo", "total_timesteps=2048", "ppo.num_envs=4",
+                       "ppo.num_steps=64", "ppo.num_minibatches=4", "eval_episodes=2",
                        "max_episode_steps=50", "progress=false"]) == 0
     (run,) = (tmp_path / "runs").iterdir()
     assert run.name.startswith("gymnax-Pendulum-v1-ppo-") and (run / "summary.json").is_file()

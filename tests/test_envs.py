@@ -372,11 +372,14 @@ def test_brax_names_and_backends_are_checked_in_one_line():
 
 @pytest.mark.timeout(300)
 @pytest.mark.filterwarnings("error::DeprecationWarning")  # Brax's own must not reach the user
-@pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
-def test_every_algorithm_trains_on_a_brax_task(algo):
-    """brax/inverted_pendulum (MJX), one small program each, through the reset pool (Brax's path):
-    its episodes end every few steps under a fresh policy, so each env restarts several times a
-    rollout from its pooled state."""
+@pytest.mark.parametrize("algo", ["ahpso_ppo"])
+def test_algorithms_train_on_a_brax_task(algo):
+    """brax/inverted_pendulum (MJX) through the reset pool (Brax's path): its episodes end every
+    few steps under a fresh policy, so each env restarts several times a rollout from its pooled
+    state. AHPSO-PPO's program holds PPO's whole iteration, the swarm's fitness and critic
+    episodes and the evaluation: every path a Brax state takes. Each Brax program costs ~1 min of
+    compile here, so PPO alone and DDPG on a pooled-reset env are the user-env test's (below), and
+    all three ran on Brax by hand (docs/extending.md)."""
     from ahpso_jax import config, training
 
     cfg = config.load([f"algo={algo}", "env=brax/inverted_pendulum", "total_timesteps=2048", "ppo.num_envs=8",

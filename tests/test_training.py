@@ -62,7 +62,7 @@ def test_mjx_envs_train_as_one_program(name):
 def test_gymnax_envs_train_as_one_program(name, algo):
     """A Discrete and a Box action space (PPO on gymnax: test_learning.py's Acrobot)."""
     cfg = config.load([f"algo={algo}", f"env={name}", "total_timesteps=2048", "ppo.num_envs=8", "ppo.num_steps=16",
-                       "eval_episodes=2", "max_episode_steps=40", "num_seeds=2", "swarm.interval=2",
+                       "ppo.num_minibatches=4", "eval_episodes=2", "max_episode_steps=40", "num_seeds=2", "swarm.interval=2",
                        "swarm.iterations=2", "swarm.num_particles=4", "ddpg.warmup_steps=256", "ddpg.num_envs=8"])
     trainer = training.make_train(cfg)
     _, metrics, final = jax.jit(trainer.train)(training.seed_keys(cfg))
