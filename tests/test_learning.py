@@ -49,7 +49,8 @@ def test_ppo_learns_gymnax_acrobot_and_load_policy_plays_it_normalised(trained, 
         total, done = 0.0, False
         while not done:
             key, key_step = jax.random.split(key)
-            obs, state, reward, done, _ = step(key_step, state, policy(np.asarray(obs)), params)
+            obs, state, reward, *ended, _ = step(key_step, state, policy(np.asarray(obs)), params)
             total += float(reward)
+            done = any(bool(e) for e in ended)  # gymnax 1.0: terminated, truncated
         returns.append(total)
     assert np.mean(returns) >= -150 and abs(np.mean(returns) - summary["final_return"][0]) <= 40, returns
