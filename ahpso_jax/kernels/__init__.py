@@ -66,22 +66,22 @@ def _check(lhs, rhs, dimension_numbers):
     assert lhs_contract == (lhs.ndim - 1,) and rhs_contract == (0,) and batch == ((), ()), dimension_numbers
 
 
-def dense_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
-    """The trained networks' `x @ kernel` (Flax Dense's `dot_general`): `dots.dense` on CPU."""
+def _dot(name: str, cpu_form, lhs, rhs, dimension_numbers, preferred_element_type):
     _check(lhs, rhs, dimension_numbers)
-    if _uses("dense_dot"):
-        return dots.dense(lhs, rhs)
+    if _uses(name):
+        return cpu_form(lhs, rhs)
     return jax.lax.dot_general(lhs, rhs, dimension_numbers, precision=PRECISION,
                                preferred_element_type=preferred_element_type)
+
+
+def dense_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
+    """The trained networks' `x @ kernel` (Flax Dense's `dot_general`): `dots.dense` on CPU."""
+    return _dot("dense_dot", dots.dense, lhs, rhs, dimension_numbers, preferred_element_type)
 
 
 def pairwise_dot(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
     """The swarm's per-particle `x @ kernel` (each particle its own weights): `dots.pairwise` on CPU."""
-    _check(lhs, rhs, dimension_numbers)
-    if _uses("pairwise_dot"):
-        return dots.pairwise(lhs, rhs)
-    return jax.lax.dot_general(lhs, rhs, dimension_numbers, precision=PRECISION,
-                               preferred_element_type=preferred_element_type)
+    return _dot("pairwise_dot", dots.pairwise, lhs, rhs, dimension_numbers, preferred_element_type)
 
 
 def scan(f, init, xs, length=None):
