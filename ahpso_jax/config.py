@@ -29,6 +29,7 @@ from ahpso_jax.swarm.pso import PSOConfig
 METHODS = ("ahpso", "pso")  # swarm.method
 ACCEPT_RULES = ("always", "verified")  # swarm.accept
 CRITIC_ADAM = ("persist", "reset")  # swarm.critic_adam
+REUSE = ("none", "ppo_batch")  # swarm.reuse
 LOGGERS = ("none", "tensorboard")
 
 
@@ -126,6 +127,7 @@ class SwarmConfig:
     critic_adam: str = "persist"  # the critic's Adam state across phases: persist | reset (each phase)
     accept: str = "always"  # always: theta <- gbest (Algorithm 1) | verified: only if better on fresh episodes
     accept_episodes: int = 10  # verified: episodes for gbest and for the PPO actor, the same start states
+    reuse: str = "none"  # ppo_batch: the critic_episodes join the next PPO iteration's batch (docs/ahpso.md)
     # spending only what helps (null: Algorithm 1, every phase whole). A phase stops once gbest's fitness
     # return reaches stop_at_return (e.g. the task's cap) or after `patience` evaluations in a row without
     # a gbest improvement; no phase runs in a cycle whose mean training return is at or above skip_above.
@@ -151,6 +153,9 @@ class SwarmConfig:
                  f"swarm.patience={s.patience} must be >= 1 (or null: the phase runs all its iterations)")
         _require(s.critic_adam in CRITIC_ADAM,
                  f"swarm.critic_adam={s.critic_adam!r} is not a choice; valid: {', '.join(CRITIC_ADAM)}")
+        _require(s.reuse in REUSE, f"swarm.reuse={s.reuse!r} is not a choice; valid: {', '.join(REUSE)}")
+        _require(s.reuse == "none" or s.iterations > 0,
+                 f"swarm.reuse={s.reuse} needs the swarm on (swarm.iterations=0 plays no phase to reuse)")
         for key in ("stagnation_limit", "elite_streak"):
             _require(s[key] >= 1, f"swarm.{key}={s[key]} must be >= 1")
         for key in ("init_scale", "v_max", "sigma"):

@@ -422,3 +422,69 @@ def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_see
     plain = {"params": {k: v for k, v in inner.items() if k not in networks.OBS_NORM_PARAMS}}
     unnormalised = make_evaluate(env, networks.make_actor(env, cfg.network))(plain, k_start, cfg.swarm.episodes)
     assert float(unnormalised.returns.mean()) != own  # the statistics matter on these start states
+
+
+def test_reuse_hands_the_adopted_actors_fresh_episodes_to_the_next_iteration():
+    """`swarm.reuse=ppo_batch`: with nothing to reuse yet, the first cycle is the plain hybrid's bit
+    for bit; its phase's fresh episodes of the adopted actor (replayed here from the phase's critic
+    key) are what the state carries to the next cycle, whose first PPO iteration then trains on them
+    too (so the run moves apart), at PPO's own step count."""
+    extra = ["max_episode_steps=100", "swarm.critic_episodes=3"]
+    cfg = config.load(TINY + ["algo=ahpso_ppo"] + extra)
+    cfg_reuse = config.load(TINY + ["algo=ahpso_ppo", "swarm.reuse=ppo_batch"] + extra)
+    env = training.make_env(cfg)
+    (init, cycle, _), (init_r, cycle_r, _) = (hybrid.make_hybrid(env, c, 10) for c in (cfg, cfg_reuse))
+    key = jax.random.PRNGKey(2)
+    cycle, cycle_r = jax.jit(cycle), jax.jit(cycle_r)
+    plain1, plain_m1, plain_p1 = cycle(init(key))
+    reuse1, reuse_m1, reuse_p1 = cycle_r(init_r(key))
+    chex.assert_trees_all_equal(plain1.ppo.params, reuse1.ppo.params)
+    chex.assert_trees_all_equal((plain_m1, plain_p1), (reuse_m1, reuse_p1))
+
+    _, k_phase = jax.random.split(init(key).swarm_key)
+    _, _, k_critic = phase_keys(k_phase)
+    actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
+    replay = make_evaluate(env, actor, deterministic=False, record=True)(reuse1.ppo.params["actor"], k_critic, 3)
+    carried = reuse1.reused
+    np.testing.assert_array_equal(carried.length, replay.lengths)
+    np.testing.assert_array_equal(carried.action, replay.episodes.action)
+    np.testing.assert_array_equal(carried.obs, replay.episodes.obs)
+    assert int(reuse_p1["env_steps_swarm_phase"]) >= int(carried.length.sum()) > 0  # counted once, as the swarm's
+
+    _, plain_m2, _ = cycle(plain1)
+    _, reuse_m2, _ = cycle_r(reuse1)
+    assert not np.allclose(plain_m2["policy_loss"][0], reuse_m2["policy_loss"][0])  # the episodes are trained on
+    # the rollout before that update is PPO's own, from the same state: the same steps and episodes
+    np.testing.assert_array_equal(plain_m2["episodes"][0], reuse_m2["episodes"][0])
+
+
+def test_the_weighted_ppo_loss_is_the_loss_of_the_samples_with_weight_one():
+    """A padded batch (`ppo.loss` with weights): every mean, the advantage normalisation included,
+    is over the weighted samples, and the padding's values do not matter."""
+    cfg = config.load(TINY)
+    env = training.make_env(cfg)
+    actor, critic = networks.make_actor(env, cfg.network), networks.make_critic(cfg.network)
+    k = jax.random.split(jax.random.PRNGKey(0), 6)
+    params = {"actor": actor.init(k[0], jnp.zeros(4)), "critic": critic.init(k[1], jnp.zeros(4))}
+    n, keep = 12, 8
+    batch = (jax.random.normal(k[2], (n, 4)), jax.random.randint(k[3], (n,), 0, 2),
+             -0.7 + 0.1 * jax.random.normal(k[4], (n,)), jax.random.normal(k[5], (n,)),
+             jnp.linspace(-1, 1, n), jnp.linspace(0.5, -0.5, n))
+    for clip_value in (False, True):
+        p = config.load(TINY + [f"ppo.clip_value={str(clip_value).lower()}"]).ppo
+        subset = jax.tree.map(lambda x: x[:keep], batch)
+        scramble = lambda x: 1 - x if x.dtype == jnp.int32 else x * 7 + 3  # noqa: E731  (actions stay valid)
+        garbage = jax.tree.map(lambda x: x.at[keep:].set(scramble(x[keep:])), batch)
+        weight = (jnp.arange(n) < keep).astype(jnp.float32)
+        want, want_stats = ppo_loss(params, subset, actor, critic, p)
+        got, got_stats = ppo_loss(params, garbage + (weight,), actor, critic, p)
+        np.testing.assert_allclose(got, want, rtol=1e-5)
+        for name in want_stats:
+            np.testing.assert_allclose(got_stats[name], want_stats[name], rtol=1e-5, atol=1e-7, err_msg=name)
+        ones, _ = ppo_loss(params, batch + (jnp.ones(n),), actor, critic, p)
+        np.testing.assert_allclose(ones, ppo_loss(params, batch, actor, critic, p)[0], rtol=1e-5)
+
+
+def ppo_loss(params, batch, actor, critic, p):
+    from ahpso_jax.algos import ppo
+    return ppo.loss(params, batch, actor, critic, True, p)

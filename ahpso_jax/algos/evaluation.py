@@ -17,7 +17,7 @@ Two step counts come with the returns:
 
 The swarm's fitness (eq 6-21's f) and the final deterministic evaluation both
 use this. With `record=True` the per-step data come back too (`Episodes`), for
-the hybrid's critic update.
+the hybrid's critic update and, with `swarm.reuse=ppo_batch`, PPO's next batch.
 """
 
 from __future__ import annotations
@@ -52,7 +52,8 @@ class Episodes:
     per episode its `length` (steps up to and including its end), whether that end was a
     termination (`terminated`, else the time limit truncated it) and the observation the last
     step reached (`final_obs`, before any reset: the truncation bootstrap's state). Rows at or
-    past an episode's length are padding and carry no meaning.
+    past an episode's length are padding and carry no meaning. `action` [steps, episodes, ...]:
+    the actions played (recorded evaluations; None where not needed).
     """
 
     obs: jax.Array
@@ -60,6 +61,7 @@ class Episodes:
     length: jax.Array
     terminated: jax.Array
     final_obs: jax.Array
+    action: jax.Array | None = None
 
     @property
     def valid(self) -> jax.Array:  # [steps, episodes]: the steps that belong to the episode
@@ -81,9 +83,11 @@ class Evaluation:
 def no_episodes(env: Env, num_episodes: int, steps: int | None = None) -> Episodes:
     """All-padding `Episodes` [steps (default max_episode_steps), num_episodes]: nothing valid."""
     steps = env.max_episode_steps if steps is None else steps
+    action = (jnp.zeros((steps, num_episodes), jnp.int32) if env.discrete
+              else jnp.zeros((steps, num_episodes, env.action_size)))
     return Episodes(jnp.zeros((steps, num_episodes, env.obs_size)), jnp.zeros((steps, num_episodes)),
                     jnp.zeros((num_episodes,), jnp.int32), jnp.zeros((num_episodes,), bool),
-                    jnp.zeros((num_episodes, env.obs_size)))
+                    jnp.zeros((num_episodes, env.obs_size)), action)
 
 
 def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = False,
@@ -113,8 +117,8 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
             total = total + jnp.where(alive, so.reward, 0.0)
             length = length + alive
             row = None
-            if record:  # per step only obs and reward; the end's facts once per episode
-                row = (state.obs, so.reward)
+            if record:  # per step only obs, action and reward; the end's facts once per episode
+                row = (state.obs, so.reward, action)
                 ends = alive & so.done
                 end = (jnp.where(ends, so.terminated, end[0]), jnp.where(ends[:, None], so.final_obs, end[1]))
             return (next_state, alive & ~so.done, total, length, end), row
@@ -136,9 +140,10 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
         end = (empty.terminated, empty.final_obs) if record else None
         episode = (start, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)),
                    jnp.zeros((num_episodes,), jnp.int32), end)
-        rows = (empty.obs, empty.reward) if record else None
+        rows = (empty.obs, empty.reward, empty.action) if record else None
         (_, _, total, length, end), c, rows = jax.lax.while_loop(running, run_chunk, (episode, jnp.int32(0), rows))
-        episodes = Episodes(rows[0][:max_steps], rows[1][:max_steps], length, *end) if record else None
+        episodes = (Episodes(rows[0][:max_steps], rows[1][:max_steps], length, *end, rows[2][:max_steps])
+                    if record else None)
         return Evaluation(total, length, c * chunk * num_episodes, episodes)
 
     return evaluate

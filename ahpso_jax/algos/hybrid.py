@@ -44,6 +44,19 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   learning rate of the moment (annealed as PPO's), its state kept across
   phases or reset each phase (`swarm.critic_adam`). PPO's optimiser state
   is not touched.
+- reuse (`swarm.reuse`, not the paper): with `ppo_batch` those fresh episodes
+  of the adopted actor (played whether or not the critic learns from them)
+  join the next PPO iteration's batch. They are on-policy samples of exactly
+  the policy that iteration starts from, so PPO's estimator applies unchanged:
+  GAE per episode, the clipped surrogate with the iteration's log-probabilities,
+  in the same epochs and minibatches (larger ones; Adam's step count and the
+  learning-rate schedule are PPO's). Their steps were counted once, as the
+  swarm's. With nothing to reuse (the first cycle, a skipped phase) the
+  iteration is PPO's own. gbest's own fitness episodes are not reused: even stochastic ones
+  (`swarm.deterministic=false`) are the best of the phase's draws, selected on
+  their return, so their advantages would be biased upward; the other
+  particles' episodes are another policy's (greedy ones have no density for an
+  importance ratio). docs/ahpso.md says more.
 - Adam's moments of PPO's optimiser are kept: gbest sits within a few swarm
   steps of the PPO actor (velocities and the mutation's jumps clipped to
   `swarm.v_max` a step), so the moment estimates still describe the local
@@ -69,7 +82,7 @@ from jax.flatten_util import ravel_pytree
 from ahpso_jax import kernels, swarm
 from ahpso_jax.algos import networks, ppo
 from ahpso_jax.envs import Env
-from ahpso_jax.algos.evaluation import Episodes, make_evaluate
+from ahpso_jax.algos.evaluation import Episodes, make_evaluate, no_episodes
 
 # per phase, NaN on iterations without one
 PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
@@ -84,18 +97,21 @@ class HybridState:
     ppo: ppo.PPOState
     swarm_key: jax.Array
     critic_opt_state: Any  # the critic's own Adam, for the phase's value steps
+    reused: Any = None  # swarm.reuse=ppo_batch: the last phase's episodes of the adopted actor (Episodes)
 
 
 @struct.dataclass
 class Phase:
     """What a phase returns: new actor and critic params, the critic's optimiser state, metrics
-    (PHASE_METRICS + STEP_METRICS), and the swarm's final state and per-iteration history."""
+    (PHASE_METRICS + STEP_METRICS), the swarm's final state and per-iteration history, and the
+    fresh episodes of the adopted actor (`Episodes`; None when none are played)."""
 
     params: Any
     critic_opt_state: Any
     metrics: dict
     swarm: swarm.SwarmState
     history: dict
+    episodes: Any = None
 
 
 def swarm_config(swarm_cfg):
@@ -132,13 +148,7 @@ def make_critic_update(critic, ppo_cfg):
 
     def update(params, opt_state, ep: Episodes, lr):
         values = critic.apply(params, ep.obs)  # [steps, episodes]
-        # next state's value: the following row's, and at the last step V(final_obs), which only
-        # counts where the time limit cut the episode (gae multiplies it by 1 - terminated)
-        next_values = jnp.where(ep.done, critic.apply(params, ep.final_obs)[None],
-                                jnp.concatenate([values[1:], values[-1:]]))
-        terminated = (ep.done & ep.terminated[None]).astype(jnp.float32)
-        _, targets = ppo.gae(ep.reward, values, next_values, terminated, ep.done.astype(jnp.float32),
-                             ppo_cfg.gamma, 1.0)
+        _, targets = ppo.episodes_gae(values, critic.apply(params, ep.final_obs), ep, ppo_cfg.gamma, 1.0)
         weight = ep.valid.astype(jnp.float32)
         weight = weight / jnp.maximum(weight.sum(), 1.0)
         value_loss = lambda p: (weight * (critic.apply(p, ep.obs) - targets) ** 2).sum()
@@ -176,11 +186,14 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     swarm_cfg = swarm_config(s)
     algo = swarm.algorithm(swarm_cfg)
     swarm_on = s.iterations > 0
+    reuse = s.reuse == "ppo_batch"
+    fresh_episodes = s.critic_update or reuse  # the adopted actor's fresh episodes are played
 
     def init(key) -> HybridState:
         ppo_state = ppo_init(key)
         return HybridState(ppo_state, jax.random.fold_in(key, SWARM_KEY_SALT),
-                           critic_optimizer.init(ppo_state.params["critic"]))
+                           critic_optimizer.init(ppo_state.params["critic"]),
+                           no_episodes(env, s.critic_episodes) if reuse else None)
 
     def play(evaluate, positions, unravel, fixed, key, num_episodes):
         """Every particle's episodes from the same start states: (Evaluation [P, ...], real, simulated steps)."""
@@ -251,13 +264,15 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             accepted, x_new, verified_gain = jnp.bool_(True), final.gbest, nan
         new_params = {**params, "actor": join_fixed(unravel(x_new), fixed)}
         loss_before = loss_after = nan
-        if s.critic_update:
+        episodes = None
+        if fresh_episodes:
             ev, real_c, simulated_c = play(evaluate_critic, x_new[None], unravel, fixed, k_critic,
                                            s.critic_episodes)
             real, simulated = real + real_c, simulated + simulated_c
+            episodes = jax.tree.map(lambda e: e[0], ev.episodes)
+        if s.critic_update:
             if s.critic_adam == "reset":
                 critic_opt_state = critic_optimizer.init(params["critic"])
-            episodes = jax.tree.map(lambda e: e[0], ev.episodes)
             critic, critic_opt_state, loss_before, loss_after = update_critic(
                 params["critic"], critic_opt_state, episodes, critic_lr)
             new_params["critic"] = critic
@@ -273,33 +288,42 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             "env_steps_swarm_phase": real,
             "env_steps_swarm_simulated_phase": simulated,
         }
-        return Phase(new_params, critic_opt_state, metrics, final, history)
+        return Phase(new_params, critic_opt_state, metrics, final, history, episodes)
 
     def cycle(state: HybridState):
-        ppo_state, ppo_metrics = jax.lax.scan(lambda s, _: ppo_iteration(s), state.ppo, None, s.interval)
+        run_ppo = lambda ppo_state, n: jax.lax.scan(lambda st, _: ppo_iteration(st), ppo_state, None, n)  # noqa: E731
+        if reuse:  # the cycle's first iteration trains on the last phase's episodes too (if it played any)
+            played = state.reused.length.sum() > 0
+            ppo_state, first = jax.lax.cond(played, ppo_iteration, lambda st, _: ppo_iteration(st),
+                                            state.ppo, state.reused)
+            ppo_state, rest = run_ppo(ppo_state, s.interval - 1)
+            ppo_metrics = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+        else:
+            ppo_state, ppo_metrics = run_ppo(state.ppo, s.interval)
         swarm_key, k_phase = jax.random.split(state.swarm_key)
-        critic_opt_state = state.critic_opt_state
+        critic_opt_state, reused = state.critic_opt_state, state.reused
         if swarm_on:  # the critic's steps at PPO's learning rate of the moment (annealed as PPO's)
             critic_lr = learning_rate(ppo.update_count(ppo_state.opt_state))
 
             def run_phase(params, critic_opt_state):
                 result = phase(params, critic_opt_state, k_phase, critic_lr)
-                return result.params, result.critic_opt_state, result.metrics
+                return result.params, result.critic_opt_state, result.metrics, result.episodes if reuse else None
 
             params = ppo_state.params
             if s.skip_above is None:
-                params, critic_opt_state, phase_metrics = run_phase(params, critic_opt_state)
+                params, critic_opt_state, phase_metrics, reused = run_phase(params, critic_opt_state)
             else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase)
                 shapes = jax.eval_shape(run_phase, params, critic_opt_state)[2]
                 none = {k: jnp.full((), jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0, v.dtype)
                         for k, v in shapes.items()}
+                nothing = no_episodes(env, s.critic_episodes) if reuse else None  # a skipped phase plays none
                 skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
-                params, critic_opt_state, phase_metrics = jax.lax.cond(
-                    skip, lambda p, c: (p, c, none), run_phase, params, critic_opt_state)
+                params, critic_opt_state, phase_metrics, reused = jax.lax.cond(
+                    skip, lambda p, c: (p, c, none, nothing), run_phase, params, critic_opt_state)
             ppo_state = ppo_state.replace(params=params)
         else:
             phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
             phase_metrics.update({k: jnp.int32(0) for k in STEP_METRICS})
-        return HybridState(ppo_state, swarm_key, critic_opt_state), ppo_metrics, phase_metrics
+        return HybridState(ppo_state, swarm_key, critic_opt_state, reused), ppo_metrics, phase_metrics
 
     return init, cycle, phase

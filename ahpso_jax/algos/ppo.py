@@ -85,41 +85,68 @@ def gae(rewards, values, next_values, terminated, done, gamma: float, lam: float
     return adv, adv + values
 
 
+def episodes_gae(values, final_values, episodes, gamma: float, lam: float):
+    """`gae` over recorded episodes (`evaluation.Episodes`, [steps, episodes], padded past each
+    episode's end): `values` [steps, episodes] = V(obs), `final_values` [episodes] = V(final_obs).
+    The next state's value is the following row's, and at an episode's last step V(final_obs),
+    which counts only where the time limit cut it. Returns (advantages, value targets); padding
+    rows carry no meaning (the recursion is cut at each end)."""
+    done = episodes.done
+    next_values = jnp.where(done, final_values[None], jnp.concatenate([values[1:], values[-1:]]))
+    terminated = (done & episodes.terminated[None]).astype(jnp.float32)
+    return gae(episodes.reward, values, next_values, terminated, done.astype(jnp.float32), gamma, lam)
+
+
 def clipped_surrogate(ratio, advantages, clip_eps: float):
     """Eq 4, per sample: min(r A, clip(r, 1 - eps, 1 + eps) A)."""
     return jnp.minimum(ratio * advantages, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * advantages)
 
 
-def value_loss(value, old_value, target, clip_eps: float, clip_value: bool):
+def weighted_mean(x, weight=None):
+    """`x.mean()`, or with per-sample weights the weighted mean (a batch with padding: weight 0)."""
+    if weight is None:
+        return jnp.mean(x)
+    return jnp.where(weight > 0, weight * x, 0.0).sum() / jnp.maximum(weight.sum(), 1e-8)
+
+
+def value_loss(value, old_value, target, clip_eps: float, clip_value: bool, weight=None):
     """Eq 5's (V - V_target)^2, averaged; or, with `clip_value`, PureJaxRL's clipped form (with its 1/2)."""
     if not clip_value:
-        return jnp.mean((value - target) ** 2)
+        return weighted_mean((value - target) ** 2, weight)
     clipped = old_value + jnp.clip(value - old_value, -clip_eps, clip_eps)
-    return 0.5 * jnp.mean(jnp.maximum((value - target) ** 2, (clipped - target) ** 2))
+    return 0.5 * weighted_mean(jnp.maximum((value - target) ** 2, (clipped - target) ** 2), weight)
 
 
 def loss(params, minibatch, actor, critic, discrete: bool, p):
     """The negated eq 5 for one minibatch, to minimise: -surrogate + c1 * value loss - c2 * entropy.
 
-    `minibatch` = (obs, action, old log-prob, advantage, value target, old value);
-    `p` = the `ppo` config. Returns (total, stats).
+    `minibatch` = (obs, action, old log-prob, advantage, value target, old value), and optionally
+    a per-sample weight last (a padded batch: 1 for a sample, 0 for padding; every mean, the
+    advantage's normalisation included, is then over the weighted samples). `p` = the `ppo`
+    config. Returns (total, stats).
     """
-    obs, action, old_logp, adv, target, old_value = minibatch
+    obs, action, old_logp, adv, target, old_value = minibatch[:6]
+    w = minibatch[6] if len(minibatch) > 6 else None
+    mean = lambda x: weighted_mean(x, w)  # noqa: E731
     out = actor.apply(params["actor"], obs)
     logp = networks.log_prob(out, action, discrete)
     log_ratio = logp - old_logp
     ratio = jnp.exp(log_ratio)
-    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    policy_loss = -clipped_surrogate(ratio, adv, p.clip_eps).mean()
-    v_loss = value_loss(critic.apply(params["critic"], obs), old_value, target, p.clip_eps, p.clip_value)
-    ent = networks.entropy(out, discrete).mean()
+    if w is None:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    else:
+        centred = adv - mean(adv)
+        adv = centred / (jnp.sqrt(mean(centred**2)) + 1e-8)
+    policy_loss = -mean(clipped_surrogate(ratio, adv, p.clip_eps))
+    v_loss = value_loss(critic.apply(params["critic"], obs), old_value, target, p.clip_eps, p.clip_value, w)
+    ent = mean(networks.entropy(out, discrete))
     total = policy_loss + p.vf_coef * v_loss - p.ent_coef * ent
     stats = {
         "policy_loss": policy_loss,
         "value_loss": v_loss,
         "entropy": ent,
-        "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
-        "clip_frac": jnp.mean(jnp.abs(ratio - 1.0) > p.clip_eps),
+        "approx_kl": mean((ratio - 1.0) - log_ratio),
+        "clip_frac": mean(jnp.abs(ratio - 1.0) > p.clip_eps),
     }
     return total, stats
 
@@ -152,7 +179,6 @@ def make_ppo(env: Env, cfg, num_iterations: int):
     discrete = env.discrete
     optimizer = make_optimizer(cfg, num_iterations)
     batch_size = p.num_envs * p.num_steps
-    minibatch_size = batch_size // p.num_minibatches
 
     def init(key) -> PPOState:
         k_actor, k_critic, k_env, key = jax.random.split(key, 4)
@@ -203,11 +229,27 @@ def make_ppo(env: Env, cfg, num_iterations: int):
             updates, opt_state = optimizer.update(grads, opt_state, flat)
             return (flat + updates, opt_state), stats
 
-        minibatches = jax.tree.map(lambda x: x[perm].reshape((p.num_minibatches, minibatch_size) + x.shape[1:]), batch)
+        size = perm.shape[0] // p.num_minibatches  # minibatch_size, or more with a reused batch
+        minibatches = jax.tree.map(lambda x: x[perm].reshape((p.num_minibatches, size) + x.shape[1:]), batch)
         (flat, opt_state), stats = jax.lax.scan(update_minibatch, (flat, opt_state), minibatches)
         return (flat, opt_state, batch, unravel_like), stats
 
-    def iteration(state: PPOState):
+    def reused_batch(params, episodes):
+        """Recorded episodes (`evaluation.Episodes` with actions) of the actor `params` holds, as
+        extra samples of this iteration's batch: GAE per episode, the log-probabilities and values of
+        the iteration's start (the policy that played them), and weight 0 on the padding rows."""
+        values = critic.apply(params["critic"], episodes.obs)
+        adv, target = episodes_gae(values, critic.apply(params["critic"], episodes.final_obs), episodes,
+                                   p.gamma, p.gae_lambda)
+        logp = networks.log_prob(actor.apply(params["actor"], episodes.obs), episodes.action, discrete)
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+        return jax.tree.map(flat, (episodes.obs, episodes.action, logp, adv, target, values,
+                                   episodes.valid.astype(jnp.float32)))
+
+    def iteration(state: PPOState, reused=None):
+        """One PPO iteration. `reused`: recorded episodes of the current actor (the hybrid's
+        `swarm.reuse=ppo_batch`), trained on beside the rollout in the same epochs and minibatches
+        (the minibatches grow; their number, and so Adam's step count, stays)."""
         key, k_roll, k_epochs = jax.random.split(state.key, 3)
         env_state, traj = rollout(state.params["actor"], state.env_state, k_roll)
         obs, action, logp, reward, terminated, done, final_obs, episode_return = traj
@@ -218,9 +260,17 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         adv, target = gae(reward, values, next_values, terminated, done, p.gamma, p.gae_lambda)
         flat = lambda x: x.reshape((batch_size,) + x.shape[2:])
         batch = jax.tree.map(flat, (obs, action, logp, adv, target, values))
+        n = batch_size
+        if reused is not None:  # weight 1 on the rollout; the union padded to whole minibatches
+            extra = reused_batch(state.params, reused)
+            pad = -(batch_size + extra[0].shape[0]) % p.num_minibatches
+            batch = batch + (jnp.ones((batch_size,)),)
+            batch = jax.tree.map(lambda a, b: jnp.concatenate([a, b, jnp.zeros((pad,) + b.shape[1:], b.dtype)]),
+                                 batch, extra)
+            n = batch[0].shape[0]
         flat, unravel = jax.flatten_util.ravel_pytree(state.params)
         # every epoch's minibatch order in one batched sort, ahead of the epochs (one sort op, not one an epoch)
-        perms = jax.vmap(lambda k: shuffle(k, batch_size))(jax.random.split(k_epochs, p.update_epochs))
+        perms = jax.vmap(lambda k: shuffle(k, n))(jax.random.split(k_epochs, p.update_epochs))
         (flat, opt_state, _, _), stats = jax.lax.scan(update_epoch, (flat, state.opt_state, batch, state.params), perms)
         params = unravel(flat)
         if p.normalize_obs:  # after the update, which used the statistics the rollout acted with
