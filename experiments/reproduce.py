@@ -102,14 +102,20 @@ def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir:
     shutil.rmtree(run_dir, ignore_errors=True)
     cfg = config.load([f"env={env}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra + overrides)
     summary = run(cfg, run_dir)
+    return summary, read_curves(run_dir)
+
+
+def read_curves(run_dir: Path) -> dict:
+    """A finished run's metrics.csv as arrays [iterations, seeds]: training and evaluation returns
+    (NaN where none), real env steps and wall-clock seconds."""
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
     ids = sorted({r["seed"] for r in rows}, key=int)
 
     def column(name):
         return np.array([[float(r[name]) if r[name] != "" else np.nan for r in rows if r["seed"] == s] for s in ids]).T
 
-    return summary, {"return": column("return_mean"), "env_steps": column("env_steps"),
-                     "wall": column("wall_time_s"), "eval": column("eval_return")}
+    return {"return": column("return_mean"), "env_steps": column("env_steps"), "wall": column("wall_time_s"),
+            "eval": column("eval_return")}
 
 
 def same_steps_budget(hybrid: dict, cfg_overrides: list[str], env: str) -> str:

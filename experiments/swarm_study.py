@@ -11,10 +11,11 @@ particles x 20 iterations every 5 PPO iterations) and cheaper swarms built from 
 (`swarm.num_particles`, `iterations`, `interval`, `patience`, `skip_above`) and `swarm.reuse`.
 
 The budget B is PPO's own run (the task's `total_timesteps`), in *real* env steps, the swarm's
-included. A hybrid run is given B PPO steps too, so its real steps pass B; where the swarm's
-phases alone would take it past `MAX_OVERSPEND` x B, it is given fewer cycles: enough for 1.5 B
-real steps at the phases' upper bound (every episode to the time limit), so the run still passes
-B unless its phases are cheaper than that bound (the table then says how many seeds had no number).
+included: PPO's whole run, its `total_timesteps` rounded down to whole iterations. A hybrid run is
+given B PPO steps too, so its real steps pass B; where the swarm's phases alone could take it past
+`MAX_OVERSPEND` x B, it is given fewer cycles: enough for `SPARE` x B real steps at the phases' upper
+bound (every episode to the time limit), and one more, so the run passes B unless its phases are more
+than `SPARE` x cheaper than that bound (the table then says how many seeds had no number).
 
 Per task and variant, over the seeds (IQM [95% bootstrap CI], `ahpso_jax.stats`):
 - the training return at B/4, B/2 and B real env steps (the mean of the last 5 iterations within
@@ -33,18 +34,20 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
+import json
 import math
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
-from reproduce import train  # noqa: E402  (it splits the CPU into host devices on import)
+from reproduce import read_curves, train  # noqa: E402  (it splits the CPU into host devices on import)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ahpso_jax import config, stats, training  # noqa: E402
+from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
 from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results"
@@ -63,9 +66,15 @@ VARIANTS = {
                                                       "PPO's next batch"),
     "lean_while_below": (LEAN + ["swarm.skip_above={threshold}"], "lean, phases only in cycles whose mean "
                                                                   "training return is below the threshold"),
+    # the control for lean_reuse: the same fresh episodes reused, no search. All particles start on the
+    # PPO actor (init_scale 0) and the phase stops after its start evaluation (any return >= -1e9), so
+    # gbest is the PPO actor; the phase costs 5 greedy episodes beside the 4 reused ones.
+    "reuse_no_search": (LEAN + ["swarm.reuse=ppo_batch", "swarm.init_scale=0", "swarm.stop_at_return=-1e9"],
+                        "the control: lean_reuse's episodes reused, the search switched off"),
 }
 EVAL_EVERY = 10  # PPO iterations (a multiple of every variant's swarm.interval)
 MAX_OVERSPEND = 20  # a hybrid whose phases could spend more than this x B real steps gets fewer cycles
+SPARE = 3  # ... enough cycles for SPARE x B real steps at the phases' upper bound, and one more
 FRACTIONS = (0.25, 0.5, 1.0)  # of B
 QUICK = ["total_timesteps=8000", "max_episode_steps=50", "eval_episodes=2", "ppo.num_envs=4", "ppo.num_steps=50",
          "ppo.num_minibatches=2"]
@@ -84,18 +93,40 @@ def phase_upper_bound(cfg, max_steps: int) -> int:
     return episodes * max_steps
 
 
-def hybrid_budget(task: str, overrides: list[str], extra: list[str]) -> tuple[list[str], int]:
-    """(`total_timesteps=` for a hybrid run, PPO's budget B): B, or fewer whole cycles where the phases
-    could take the run past MAX_OVERSPEND x B real steps (see the module docstring)."""
-    cfg = config.load([f"env={task}"] + extra + overrides)
-    budget = cfg.total_timesteps
+def ppo_budget(task: str, extra: list[str]) -> int:
+    """B: PPO's real env steps a seed, its `total_timesteps` rounded down to whole iterations."""
+    cfg = config.load([f"env={task}"] + extra)
     batch = cfg.ppo.num_envs * cfg.ppo.num_steps
-    per_cycle_ppo = batch * cfg.swarm.interval
+    return cfg.total_timesteps // batch * batch
+
+
+def hybrid_budget(task: str, overrides: list[str], extra: list[str]) -> list[str]:
+    """`total_timesteps=` for a hybrid run: B, or fewer whole cycles where the phases could take the
+    run past MAX_OVERSPEND x B real steps (see the module docstring)."""
+    cfg = config.load([f"env={task}"] + extra + overrides)
+    budget = ppo_budget(task, extra)
+    per_cycle_ppo = cfg.ppo.num_envs * cfg.ppo.num_steps * cfg.swarm.interval
     cycles = budget // per_cycle_ppo
     per_cycle = per_cycle_ppo + phase_upper_bound(cfg, training.make_env(cfg).max_episode_steps)
     if cycles * per_cycle > MAX_OVERSPEND * budget:
-        cycles = min(cycles, math.ceil(1.5 * budget / per_cycle))
-    return [f"total_timesteps={cycles * per_cycle_ppo}"], budget
+        cycles = min(cycles, math.ceil(SPARE * budget / per_cycle) + 1)
+    return [f"total_timesteps={cycles * per_cycle_ppo}"]
+
+
+def train_or_reuse(task: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path):
+    """reproduce.train, or the finished run already in `run_dir` if its config is this one's
+    (`--work`: an interrupted study goes on where it stopped)."""
+    cfg = config.load([f"env={task}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra + overrides)
+    done = run_dir / run_dir_lib.CONFIG_FILE
+    if done.exists() and (run_dir / "summary.json").exists() and not (run_dir / "INCOMPLETE").exists():
+        mine = run_dir.with_name(run_dir.name + ".config.yaml")
+        run_dir_lib.write_config(mine, cfg)
+        same = mine.read_text() == done.read_text()
+        mine.unlink()
+        if same:
+            print("  (finished in --work: reused)", flush=True)
+            return json.loads((run_dir / "summary.json").read_text()), read_curves(run_dir)
+    return train(task, overrides, seeds, extra, run_dir)
 
 
 def per_seed(curves: dict, budget: int, seconds: float) -> dict:
@@ -205,6 +236,8 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--quick", action="store_true", help="tiny budgets, 2 seeds: checks the script runs")
     ap.add_argument("--out", default="swarm_study", help="results/<out>/ (or a path)")
+    ap.add_argument("--work", help="keep the run directories here, and reuse the finished ones of the same "
+                                   "config (default: a temporary directory, removed)")
     args = ap.parse_args(argv)
     tasks, variants = args.tasks.split(","), args.variants.split(",")
     for flag, given, valid in (("--tasks", tasks, TASKS), ("--variants", variants, VARIANTS)):
@@ -218,19 +251,19 @@ def main(argv=None):
     extra = QUICK if args.quick else []
     out = RESULTS / args.out if "/" not in args.out else Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix="swarm_study_"))
+    work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="swarm_study_"))
+    work.mkdir(parents=True, exist_ok=True)
     results = {}
     try:
         for task in tasks:
             results[task] = {}
             for name in variants:
                 overrides = overrides_for(name, task) + [f"eval_every={EVAL_EVERY}", "checkpoint_every=0"]
-                budget_override, budget = ([], config.load([f"env={task}"] + extra).total_timesteps)
-                if name != "ppo":
-                    budget_override, budget = hybrid_budget(task, overrides, extra)
+                budget = ppo_budget(task, extra)
+                budget_override = [] if name == "ppo" else hybrid_budget(task, overrides, extra)
                 print(f"{task}: {name}, {seeds} seeds {' '.join(budget_override)} ...", flush=True)
-                summary, curves = train(task, overrides + budget_override, seeds, extra,
-                                        work / f"{task.replace('/', '-')}-{name}")
+                summary, curves = train_or_reuse(task, overrides + budget_override, seeds, extra,
+                                                 work / f"{task.replace('/', '-')}-{name}")
                 # PPO's run's end on its own clock (metrics.csv's wall_time_s, all seeds together)
                 ppo_seconds = (results[task]["ppo"]["curves"] if name != "ppo" else curves)["wall"][-1, 0]
                 phases = summary.get("swarm_phases", 0)
@@ -243,7 +276,8 @@ def main(argv=None):
                 print(f"  {summary['train_time_s']:.0f} s, {summary['env_steps_total'] // seeds:,} real steps a seed, "
                       f"return at B {np.round(results[task][name]['per_seed']['return_at_1.0B'], 1)}", flush=True)
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        if not args.work:
+            shutil.rmtree(work, ignore_errors=True)
     command = " ".join(["cd experiments && python swarm_study.py"] + (sys.argv[1:] if argv is None else argv))
     print(write(out, results, seeds, command))
     plot(out, results)

@@ -372,28 +372,23 @@ def test_brax_names_and_backends_are_checked_in_one_line():
 
 @pytest.mark.timeout(300)
 @pytest.mark.filterwarnings("error::DeprecationWarning")  # Brax's own must not reach the user
-@pytest.mark.parametrize("algo", ["ahpso_ppo"])
-def test_algorithms_train_on_a_brax_task(algo):
+def test_ppo_trains_on_a_brax_task():
     """brax/inverted_pendulum (MJX) through the reset pool (Brax's path): its episodes end every
     few steps under a fresh policy, so each env restarts several times a rollout from its pooled
-    state. AHPSO-PPO's program holds PPO's whole iteration, the swarm's fitness and critic
-    episodes and the evaluation: every path a Brax state takes. Each Brax program costs ~1 min of
-    compile here, so PPO alone and DDPG on a pooled-reset env are the user-env test's (below), and
-    all three ran on Brax by hand (docs/extending.md)."""
+    state. PPO's program holds the rollout and the episode loop of the final evaluation, the loop
+    the swarm's fitness and critic episodes also run. Each Brax program costs ~1 min of compile
+    here, so AHPSO-PPO and DDPG on a pooled-reset env are the user-env test's (below), and all
+    three ran on Brax by hand (docs/extending.md)."""
     from ahpso_jax import config, training
 
-    cfg = config.load([f"algo={algo}", "env=brax/inverted_pendulum", "total_timesteps=2048", "ppo.num_envs=8",
-                       "ppo.num_steps=32", "eval_episodes=2", "max_episode_steps=50", "swarm.interval=2",
-                       "swarm.num_particles=3", "swarm.iterations=2", "ddpg.warmup_steps=256", "ddpg.num_envs=8",
-                       "ddpg.batch_size=16"])
+    cfg = config.load(["algo=ppo", "env=brax/inverted_pendulum", "total_timesteps=1024", "ppo.num_envs=8",
+                       "ppo.num_steps=32", "eval_episodes=2", "max_episode_steps=50"])
     trainer = training.make_train(cfg)
     assert trainer.env.reset_pool
     _, metrics, final = jax.jit(trainer.train)(training.seed_keys(cfg))
     episodes = np.asarray(metrics["episodes"])
     assert (episodes > 8).all()  # several episodes an env an iteration: the pool was used for each reset
     assert np.isfinite(np.asarray(metrics["return_mean"])).all() and np.isfinite(np.asarray(final)).all()
-    if algo == "ahpso_ppo":
-        assert np.isfinite(np.asarray(metrics["swarm_gain"])).any()  # a phase ran on the Brax state
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])

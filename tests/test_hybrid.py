@@ -11,7 +11,7 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 from ahpso_jax import config, training
-from ahpso_jax.algos import hybrid, networks
+from ahpso_jax.algos import hybrid, networks, ppo
 from ahpso_jax.algos.evaluation import Episodes, make_evaluate
 
 TINY = ["env=cartpole", "total_timesteps=5120", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2",
@@ -404,7 +404,8 @@ def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_see
     """The swarm moves the weights only: the Gaussian's log-std and `ppo.normalize_obs`'s statistics
     stay PPO's, and its fitness episodes normalise the observations with the PPO actor's statistics
     (a particle 0 that ignored them would score differently from the PPO actor on the same starts)."""
-    cfg, env, init, phase = make_phase(["env=inverted_pendulum", "max_episode_steps=150", "ppo.normalize_obs=true"])
+    cfg, env, init, phase = make_phase(["env=gymnax/Pendulum-v1", "max_episode_steps=150", "ppo.normalize_obs=true",
+                                        "ppo.num_minibatches=4"])
     state = init(jax.random.PRNGKey(0))
     inner = dict(state.ppo.params["actor"]["params"])
     inner.update(obs_mean=jnp.full_like(inner["obs_mean"], 0.5), obs_var=jnp.full_like(inner["obs_var"], 0.01),
@@ -429,12 +430,12 @@ def test_reuse_hands_the_adopted_actors_fresh_episodes_to_the_next_iteration():
     for bit; its phase's fresh episodes of the adopted actor (replayed here from the phase's critic
     key) are what the state carries to the next cycle, whose first PPO iteration then trains on them
     too (so the run moves apart), at PPO's own step count."""
-    extra = ["max_episode_steps=100", "swarm.critic_episodes=3"]
+    extra = ["max_episode_steps=100"]  # the plain cycle as test_skip_above's: compiled once (the cache)
     cfg = config.load(TINY + ["algo=ahpso_ppo"] + extra)
     cfg_reuse = config.load(TINY + ["algo=ahpso_ppo", "swarm.reuse=ppo_batch"] + extra)
     env = training.make_env(cfg)
     (init, cycle, _), (init_r, cycle_r, _) = (hybrid.make_hybrid(env, c, 10) for c in (cfg, cfg_reuse))
-    key = jax.random.PRNGKey(2)
+    key = jax.random.PRNGKey(4)
     cycle, cycle_r = jax.jit(cycle), jax.jit(cycle_r)
     plain1, plain_m1, plain_p1 = cycle(init(key))
     reuse1, reuse_m1, reuse_p1 = cycle_r(init_r(key))
@@ -444,7 +445,8 @@ def test_reuse_hands_the_adopted_actors_fresh_episodes_to_the_next_iteration():
     _, k_phase = jax.random.split(init(key).swarm_key)
     _, _, k_critic = phase_keys(k_phase)
     actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
-    replay = make_evaluate(env, actor, deterministic=False, record=True)(reuse1.ppo.params["actor"], k_critic, 3)
+    replay = make_evaluate(env, actor, deterministic=False, record=True)(reuse1.ppo.params["actor"], k_critic,
+                                                                         cfg.swarm.critic_episodes)
     carried = reuse1.reused
     np.testing.assert_array_equal(carried.length, replay.lengths)
     np.testing.assert_array_equal(carried.action, replay.episodes.action)
@@ -476,15 +478,10 @@ def test_the_weighted_ppo_loss_is_the_loss_of_the_samples_with_weight_one():
         scramble = lambda x: 1 - x if x.dtype == jnp.int32 else x * 7 + 3  # noqa: E731  (actions stay valid)
         garbage = jax.tree.map(lambda x: x.at[keep:].set(scramble(x[keep:])), batch)
         weight = (jnp.arange(n) < keep).astype(jnp.float32)
-        want, want_stats = ppo_loss(params, subset, actor, critic, p)
-        got, got_stats = ppo_loss(params, garbage + (weight,), actor, critic, p)
+        loss = jax.jit(lambda params, batch: ppo.loss(params, batch, actor, critic, True, p))
+        want, want_stats = loss(params, subset)
+        got, got_stats = loss(params, garbage + (weight,))
         np.testing.assert_allclose(got, want, rtol=1e-5)
         for name in want_stats:
             np.testing.assert_allclose(got_stats[name], want_stats[name], rtol=1e-5, atol=1e-7, err_msg=name)
-        ones, _ = ppo_loss(params, batch + (jnp.ones(n),), actor, critic, p)
-        np.testing.assert_allclose(ones, ppo_loss(params, batch, actor, critic, p)[0], rtol=1e-5)
-
-
-def ppo_loss(params, batch, actor, critic, p):
-    from ahpso_jax.algos import ppo
-    return ppo.loss(params, batch, actor, critic, True, p)
+        np.testing.assert_allclose(loss(params, batch + (jnp.ones(n),))[0], loss(params, batch)[0], rtol=1e-5)

@@ -8,9 +8,8 @@ only pool thread would hang for good), 4 and 8 seeds sharded over one device per
 
 The hang was in the program's initialisation (the seeds' orthogonal QRs): every combination runs
 the trainer's `init` program (params, optimiser, envs, for all seeds at once, sharded as the CLI
-shards them), and the configuration of the report (two layers, 8 seeds) then trains as a whole
-program with a tiny budget. (Training all 24 as whole programs cost 24 compiles, ~7 minutes of CPU
-a suite, for the same init code.)
+shards them). (Training all 24 as whole programs cost 24 compiles, ~7 minutes of CPU a suite, for
+the same init code; 8 seeds sharded training as a whole program is test_seed_invariance's.)
 """
 
 import os
@@ -25,7 +24,7 @@ from conftest import ROOT
 
 SEEDS = (1, 3, 4, 8)
 ACTORS = ("[64]", "[64,64]")
-# one AHPSO-PPO cycle of 1 iteration and a 2-iteration swarm phase: its init and training hold all of
+# one AHPSO-PPO cycle of 1 iteration and a 2-iteration swarm phase: its init holds all of
 # PPO's (the same actor, critic and optimiser), so PPO needs no run of its own; DDPG's networks differ
 BUDGET = {
     "ahpso_ppo": ["total_timesteps=512", "swarm.interval=1", "swarm.iterations=2", "swarm.num_particles=4"],
@@ -41,13 +40,13 @@ def test_no_hang_across_seeds_and_depths(algo, tmp_path):
             for actor in ACTORS for n in SEEDS]
     for rows, group in ((1, [r for r in runs if r[2] in ("num_seeds=1", "num_seeds=3")]),
                         (8, [r for r in runs if r[2] in ("num_seeds=4", "num_seeds=8")])):
-        out = _run_driver(algo, rows, group, train=rows == 8)
-        assert out.count("init done") == len(group) and ("train done" in out) == (rows == 8), out
+        out = _run_driver(algo, rows, group)
+        assert out.count("init done") == len(group), out
 
 
-def _run_driver(algo, rows, runs, train):
-    """The init programs of `runs` (and, if `train`, the last one's whole run) in one subprocess whose
-    CPU is set up as the CLI's would be for `rows` seed rows; its stdout."""
+def _run_driver(algo, rows, runs):
+    """The init programs of `runs` in one subprocess whose CPU is set up as the CLI's would be for
+    `rows` seed rows; its stdout."""
     driver = textwrap.dedent(f"""
         from ahpso_jax import host_devices
         host_devices.split_cpu({rows})
@@ -60,12 +59,6 @@ def _run_driver(algo, rows, runs, train):
             carry = jax.block_until_ready(jax.jit(trainer.init)(training.seed_keys(cfg)))
             assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(trainer.params_of(carry.state)))
             print("init done", args[2], args[3], flush=True)
-        if {train!r}:
-            cfg = config.load({runs[-1]!r})  # two layers, 8 seeds: the whole run as one program
-            trainer = training.make_train(cfg)
-            _, metrics, final = jax.block_until_ready(jax.jit(trainer.train)(training.seed_keys(cfg)))
-            assert final.shape == (8, 1) and np.isfinite(np.asarray(final)).all()
-            print("train done", flush=True)
     """)
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS",) + host_devices.THREADS}
     try:
