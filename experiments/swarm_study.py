@@ -22,7 +22,8 @@ Per task and variant, over the seeds (IQM [95% bootstrap CI], `ahpso_jax.stats`)
   the budget), and paired against PPO on the same seeds, P(variant > PPO) [95% CI];
 - the deterministic evaluation return at B (the last evaluation within it), paired the same way;
 - the return averaged over every env step up to B (the area under the curve per step);
-- the return at PPO's own train seconds (all seeds together, one program), paired the same way;
+- the return at PPO's own train seconds (all seeds together, one program; a run that ended sooner
+  counts its end), paired the same way;
 - the train seconds per million real env steps, and the real env steps a phase took.
 
 Writes experiments/results/<out>/: `table.md`, `per_seed.csv` (every number the table is computed
@@ -137,7 +138,8 @@ def per_seed(curves: dict, budget: int, seconds: float) -> dict:
     out["eval_at_B"] = stats.return_at_budget(evals, curves["env_steps"], budget, window=1)
     out["return_per_step_B"] = stats.mean_return_per_step(filled, curves["env_steps"], budget)
     wall = np.broadcast_to(curves["wall"][:, :1], filled.shape)  # one program: one clock for all seeds
-    out["return_at_ppo_seconds"] = stats.return_at_budget(filled, wall, seconds)
+    # a run that ended sooner stands at its end's return
+    out["return_at_ppo_seconds"] = stats.return_at_budget(filled, wall, min(seconds, float(wall[-1, 0])))
     return out
 
 

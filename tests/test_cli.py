@@ -124,6 +124,8 @@ def test_bad_input_exits_2_with_one_line(cli, tmp_path, args, message):
     (["swarm.critic_episodes=0"], "swarm.critic_episodes=0 must be >= 1"),
     (["swarm.critic_adam=sometimes"], "swarm.critic_adam='sometimes' is not a choice; valid: persist, reset"),
     (["swarm.patience=0"], "swarm.patience=0 must be >= 1"),
+    (["swarm.reuse=all"], "swarm.reuse='all' is not a choice; valid: none, ppo_batch"),
+    (["swarm.reuse=ppo_batch", "swarm.iterations=0"], "swarm.reuse=ppo_batch needs the swarm on"),
     (["swarm.stop_at_return=high"], "swarm.stop_at_return: Value 'high' of type 'str' could not be converted to Float"),
     (["eval_every=-1"], "eval_every=-1 must be >= 0"),
     (["algo=ahpso_ppo", "eval_every=7"], "eval_every=7 must be a multiple of swarm.interval=5"),
