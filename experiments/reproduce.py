@@ -100,9 +100,13 @@ QUICK = ["total_timesteps=8192", "max_episode_steps=50", "eval_episodes=2", "swa
 def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path) -> tuple[dict, dict]:
     """Train one run for all seeds; returns (summary, curves [iterations, seeds])."""
     shutil.rmtree(run_dir, ignore_errors=True)
-    cfg = config.load([f"env={env}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra + overrides)
-    summary = run(cfg, run_dir)
+    summary = run(run_config(env, overrides, seeds, extra), run_dir)
     return summary, read_curves(run_dir)
+
+
+def run_config(env: str, overrides: list[str], seeds: int, extra: list[str]):
+    """The config `train` runs: `env`'s defaults, seeds 0..seeds-1, no progress bar."""
+    return config.load([f"env={env}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra + overrides)
 
 
 def read_curves(run_dir: Path) -> dict:

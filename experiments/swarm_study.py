@@ -42,7 +42,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from reproduce import read_curves, train  # noqa: E402  (it splits the CPU into host devices on import)
+from reproduce import fmt, read_curves, run_config, train  # noqa: E402  (it splits the CPU into host devices on import)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -117,7 +117,7 @@ def hybrid_budget(task: str, overrides: list[str], extra: list[str]) -> list[str
 def train_or_reuse(task: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path):
     """reproduce.train, or the finished run already in `run_dir` if its config is this one's
     (`--work`: an interrupted study goes on where it stopped)."""
-    cfg = config.load([f"env={task}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra + overrides)
+    cfg = run_config(task, overrides, seeds, extra)
     done = run_dir / run_dir_lib.CONFIG_FILE
     if done.exists() and (run_dir / "summary.json").exists() and not (run_dir / "INCOMPLETE").exists():
         mine = run_dir.with_name(run_dir.name + ".config.yaml")
@@ -141,11 +141,6 @@ def per_seed(curves: dict, budget: int, seconds: float) -> dict:
     # a run that ended sooner stands at its end's return
     out["return_at_ppo_seconds"] = stats.return_at_budget(filled, wall, min(seconds, float(wall[-1, 0])))
     return out
-
-
-def fmt(triple, digits=0) -> str:
-    point, lo, hi = (float(x) for x in triple)
-    return f"{point:,.{digits}f} [{lo:,.{digits}f}, {hi:,.{digits}f}]"
 
 
 def ci(x, seeds: int) -> str:

@@ -188,12 +188,13 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     swarm_on = s.iterations > 0
     reuse = s.reuse == "ppo_batch"
     fresh_episodes = s.critic_update or reuse  # the adopted actor's fresh episodes are played
+    nothing_to_reuse = no_episodes(env, s.critic_episodes) if reuse else None  # the first cycle's, a skipped phase's
 
     def init(key) -> HybridState:
         ppo_state = ppo_init(key)
         return HybridState(ppo_state, jax.random.fold_in(key, SWARM_KEY_SALT),
                            critic_optimizer.init(ppo_state.params["critic"]),
-                           no_episodes(env, s.critic_episodes) if reuse else None)
+                           nothing_to_reuse)
 
     def play(evaluate, positions, unravel, fixed, key, num_episodes):
         """Every particle's episodes from the same start states: (Evaluation [P, ...], real, simulated steps)."""
@@ -316,10 +317,9 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                 shapes = jax.eval_shape(run_phase, params, critic_opt_state)[2]
                 none = {k: jnp.full((), jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0, v.dtype)
                         for k, v in shapes.items()}
-                nothing = no_episodes(env, s.critic_episodes) if reuse else None  # a skipped phase plays none
                 skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
                 params, critic_opt_state, phase_metrics, reused = jax.lax.cond(
-                    skip, lambda p, c: (p, c, none, nothing), run_phase, params, critic_opt_state)
+                    skip, lambda p, c: (p, c, none, nothing_to_reuse), run_phase, params, critic_opt_state)
             ppo_state = ppo_state.replace(params=params)
         else:
             phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
