@@ -35,6 +35,7 @@ import numpy as np
 
 from ahpso_jax import envs
 from ahpso_jax import sweep as sweep_lib
+from ahpso_jax.tracing import trace_once
 from ahpso_jax.algos import networks, registry
 from ahpso_jax.algos.evaluation import make_evaluate
 
@@ -114,8 +115,8 @@ def map_seeds(f: Callable, xs):
     n = jax.tree.leaves(xs)[0].shape[0]
     if n == 1:
         xs = jax.tree.map(lambda x: jnp.concatenate([x, x]), xs)
-    first = jax.tree.map(lambda x: x[0], xs)
-    out = jax.tree.map(lambda s: jnp.zeros((max(n, 2),) + s.shape, s.dtype), jax.eval_shape(f, first))
+    f, shapes = trace_once(f, jax.tree.map(lambda x: x[0], xs))
+    out = jax.tree.map(lambda s: jnp.zeros((max(n, 2),) + s.shape, s.dtype), shapes)
 
     def body(i, out):
         y = f(jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, i, keepdims=False), xs))
@@ -279,7 +280,7 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
                 metrics["eval_return"] = evaluate_during(state, i)
             return state, metrics
 
-        shapes = jax.eval_shape(segment, carry.state, first)[1]
+        segment, (_, shapes) = trace_once(segment, carry.state, first)
         buffer = jax.tree.map(lambda x: jnp.zeros((length,) + x.shape, x.dtype), shapes)
 
         def body(j, loop):

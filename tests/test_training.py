@@ -1,12 +1,13 @@
 """One program per run: determinism, tracing once, seeds as a vmapped axis."""
 
 import csv
+import dataclasses
 
 import jax
 import numpy as np
 import pytest
 
-from ahpso_jax import config, training
+from ahpso_jax import config, envs, training
 
 TINY = ["algo=ppo", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2"]
 
@@ -45,6 +46,29 @@ def test_traced_once_and_four_seeds_are_one_program():
     np.testing.assert_allclose(metrics["policy_loss"][:, 2], alone["policy_loss"][:, 0], rtol=1e-4, atol=1e-6)
     # and the seeds differ from one another
     assert not np.allclose(metrics["policy_loss"][:, 0], metrics["policy_loss"][:, 1])
+
+
+# the loops that step the env in one segment: PPO's rollout; `eval_every`'s episodes; the hybrid's
+# rollout and its phase's fitness, critic and adopted-actor episodes; with reuse the cycle's first
+# iteration is a `lax.cond` of two (with and without the reused episodes) before the scan of the rest
+@pytest.mark.parametrize("overrides, loops", [
+    (["algo=ppo"], 1),
+    (["algo=ppo", "eval_every=1"], 2),
+    (["algo=ahpso_ppo", "swarm.interval=2", "swarm.num_particles=5", "swarm.iterations=3"], 4),
+    (["algo=ahpso_ppo", "swarm.interval=2", "swarm.num_particles=5", "swarm.iterations=3",
+      "swarm.skip_above=400", "swarm.reuse=ppo_batch"], 6),
+])
+def test_the_chunk_program_traces_each_env_loop_once(overrides, loops):
+    """Start-up is mostly tracing (docs/performance.md): the chunk program must trace its segment
+    once, not again to learn the metrics' shapes (nor the phase again for a skip's `lax.cond`)."""
+    cfg = config.load(TINY + overrides)
+    env, traced = envs.make("cartpole"), []
+    env = dataclasses.replace(env, core_step=lambda s, a, step=env.core_step: (traced.append(1), step(s, a))[1])
+    trainer = training.make_train(cfg, env=env)
+    carry = jax.eval_shape(trainer.init, training.seed_keys(cfg))
+    traced.clear()
+    jax.jit(trainer.run_chunk).trace(carry, np.int32(0), np.int32(1))
+    assert len(traced) == loops
 
 
 @pytest.mark.parametrize("name", ["cartpole_mjx", "inverted_pendulum"])

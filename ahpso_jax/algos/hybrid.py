@@ -83,6 +83,7 @@ from ahpso_jax import kernels, swarm
 from ahpso_jax.algos import networks, ppo
 from ahpso_jax.envs import Env
 from ahpso_jax.algos.evaluation import Episodes, make_evaluate, no_episodes
+from ahpso_jax.tracing import trace_once
 
 # per phase, NaN on iterations without one
 PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
@@ -314,7 +315,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             if s.skip_above is None:
                 params, critic_opt_state, phase_metrics, reused = run_phase(params, critic_opt_state)
             else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase)
-                shapes = jax.eval_shape(run_phase, params, critic_opt_state)[2]
+                run_phase, (_, _, shapes, _) = trace_once(run_phase, params, critic_opt_state)
                 none = {k: jnp.full((), jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0, v.dtype)
                         for k, v in shapes.items()}
                 skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
