@@ -88,8 +88,8 @@ _reference = {}
 
 @pytest.fixture(scope="module")
 def reference(work):
-    """The uninterrupted run of each algo: `start(algo)` launches it (beside the run a test interrupts: two
-    cores), `get(algo)` waits for it and returns its directory; a complete run drops its checkpoints."""
+    """The uninterrupted run of each algo, once a module: `start(algo)` launches it, `get(algo)` waits
+    for it and returns its directory; a complete run drops its checkpoints."""
 
     def start(algo):
         if algo not in _reference:
@@ -111,7 +111,7 @@ def reference(work):
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
 def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
     run = work / f"killed-{algo}"
-    reference.start(algo)
+    reference(algo)  # first, alone: the killed run and its resume then find its programs in the compilation cache
     proc = launch(args_of(algo) + [f"run_dir={run.name}", "logger=tensorboard"], cwd=work)
     wait_for_checkpoints(proc, run, 1)
     proc.send_signal(signal.SIGKILL)

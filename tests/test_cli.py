@@ -71,15 +71,6 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     assert bad.returncode == 2 and bad.stderr.startswith("error: unknown key 'episode'; valid: run_dir, episodes")
 
 
-def test_continuous_policy_is_in_env_units(cli, tmp_path):
-    result = cli("algo=ppo", "env=inverted_pendulum", "total_timesteps=512", "ppo.num_envs=8", "ppo.num_steps=64",
-                 "eval_episodes=1", "max_episode_steps=20", "run_dir=ip", "progress=false")
-    assert result.returncode == 0, result.stderr
-    policy = ahpso_jax.load_policy(tmp_path / "ip")
-    action = policy(np.array([0.0, 0.1, 0.0, 0.0]))
-    assert action.shape == (1,) and -3.0 <= float(action[0]) <= 3.0
-
-
 @pytest.mark.parametrize("args, message", [
     (["learning_rate=0.1"], "unknown key 'learning_rate'; valid: algo,"),
     (["ppo.learning_rate=0.1"], "unknown key 'ppo.learning_rate' under 'ppo'; valid: anneal_lr,"),

@@ -95,6 +95,7 @@ def test_cartpole_mjx_matches_gymnax_dynamics(scales):
     assert max(errors) < 0.1 / length, errors  # a shorter pole is a faster system: more drift a step (0.16)
 
 
+@pytest.mark.filterwarnings("error::DeprecationWarning")  # Brax's own must not reach the user
 def test_inverted_pendulum_matches_brax_model_step_for_step():
     """Our MJCF (1 solver iteration, contacts off) against Brax's `inverted_pendulum`
     (mjx backend, its default solver) within episodes, i.e. until |angle| > 0.2:
@@ -105,7 +106,15 @@ def test_inverted_pendulum_matches_brax_model_step_for_step():
     episode ever reaches that state.)"""
     import brax.envs
 
-    brax_env = brax.envs.get_environment("inverted_pendulum", backend="mjx")
+    from ahpso_jax.envs.brax_env import _quiet
+
+    def quietly(f):  # Brax's own functions, called here directly, with the adapter's filter on their warnings
+        def call(*args):
+            with _quiet():
+                return f(*args)
+        return call
+
+    brax_env = quietly(brax.envs.get_environment)("inverted_pendulum", backend="mjx")
     # Brax is stepped through our adapter (env=brax/inverted_pendulum), which is checked on the way:
     # Brax's own start state, Brax's termination rule (|pole angle| > 0.2), our limit, a reset pool
     adapter = envs.make("brax/inverted_pendulum")
@@ -115,9 +124,10 @@ def test_inverted_pendulum_matches_brax_model_step_for_step():
     adapter_reset, adapter_step = jax.jit(adapter.core_reset), jax.jit(adapter.core_step)
     brax_reset = lambda key: adapter_reset(key)[0]  # noqa: E731
     our_step = jax.jit(ours.core_step)
-    brax_init = jax.jit(brax_env.pipeline_init)
+    brax_init = jax.jit(quietly(brax_env.pipeline_init))
     rng = np.random.default_rng(1)
-    np.testing.assert_array_equal(brax_reset(jax.random.PRNGKey(5)).obs, brax_env.reset(jax.random.PRNGKey(5)).obs)
+    brax_own_reset = jax.jit(quietly(brax_env.reset))
+    np.testing.assert_array_equal(brax_reset(jax.random.PRNGKey(5)).obs, brax_own_reset(jax.random.PRNGKey(5)).obs)
 
     def compare(bs, force_fn):
         ps = PhysicsState(bs.pipeline_state.qpos, bs.pipeline_state.qvel, jnp.zeros(2))
@@ -372,22 +382,23 @@ def test_brax_names_and_backends_are_checked_in_one_line():
 
 @pytest.mark.timeout(300)
 @pytest.mark.filterwarnings("error::DeprecationWarning")  # Brax's own must not reach the user
-def test_ppo_trains_on_a_brax_task():
-    """brax/inverted_pendulum (MJX) through the reset pool (Brax's path): its episodes end every
-    few steps under a fresh policy, so each env restarts several times a rollout from its pooled
-    state. PPO's program holds the rollout and the episode loop of the final evaluation, the loop
-    the swarm's fitness and critic episodes also run. Each Brax program costs ~1 min of compile
-    here, so AHPSO-PPO and DDPG on a pooled-reset env are the user-env test's (below), and all
-    three ran on Brax by hand (docs/extending.md)."""
+def test_ppo_trains_through_the_brax_adapter_and_its_reset_pool():
+    """PPO on a Brax env as one program, its state a Brax `State` drawn from the reset pool: each
+    env's episodes end every 4 steps (the time limit), so each restarts several times a rollout
+    from its pooled state; the program holds the rollout and the final evaluation's episode loop,
+    the loop the swarm's fitness and critic episodes also run. The env is Brax's `fast` (Brax's
+    own env for unit tests: no physics, so the program compiles in seconds where
+    brax/inverted_pendulum's took ~2 min here); Brax's MJX physics through this adapter is
+    `test_inverted_pendulum_matches_brax_model_step_for_step`'s."""
     from ahpso_jax import config, training
 
-    cfg = config.load(["algo=ppo", "env=brax/inverted_pendulum", "total_timesteps=1024", "ppo.num_envs=8",
-                       "ppo.num_steps=32", "eval_episodes=2", "max_episode_steps=50"])
+    cfg = config.load(["algo=ppo", "env=brax/fast", "total_timesteps=1024", "ppo.num_envs=8",
+                       "ppo.num_steps=32", "eval_episodes=2", "max_episode_steps=4"])
     trainer = training.make_train(cfg)
     assert trainer.env.reset_pool
     _, metrics, final = jax.jit(trainer.train)(training.seed_keys(cfg))
     episodes = np.asarray(metrics["episodes"])
-    assert (episodes > 8).all()  # several episodes an env an iteration: the pool was used for each reset
+    assert (episodes == 8 * 32 // 4).all()  # 8 episodes an env an iteration: the pool was used for each reset
     assert np.isfinite(np.asarray(metrics["return_mean"])).all() and np.isfinite(np.asarray(final)).all()
 
 

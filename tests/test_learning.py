@@ -12,9 +12,16 @@ def test_ppo_solves_cartpole(trained):
 
 
 @pytest.mark.slow
-def test_ppo_solves_inverted_pendulum(trained):
+def test_ppo_solves_inverted_pendulum_and_its_policy_acts_in_env_units(trained, tmp_path):
     summary = trained("algo=ppo", "env=inverted_pendulum", "seed=0")
     assert summary["final_return"][0] >= 450, summary["final_return"]
+
+    import numpy as np
+
+    import ahpso_jax
+
+    action = ahpso_jax.load_policy(tmp_path / "run")(np.array([0.0, 0.1, 0.0, 0.0]))
+    assert action.shape == (1,) and -3.0 <= float(action[0]) <= 3.0  # in the env's force range
 
 
 @pytest.mark.slow

@@ -71,9 +71,9 @@ def test_the_chunk_program_traces_each_env_loop_once(overrides, loops):
     assert len(traced) == loops
 
 
-@pytest.mark.parametrize("name", ["cartpole_mjx", "inverted_pendulum"])
-def test_mjx_envs_train_as_one_program(name):
-    cfg = config.load(["algo=ppo", f"env={name}", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=16",
+def test_cartpole_mjx_trains_as_one_program():
+    """(The inverted pendulum's PPO program is the learning test's and the run-cut test's.)"""
+    cfg = config.load(["algo=ppo", "env=cartpole_mjx", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=16",
                        "eval_episodes=2", "max_episode_steps=50", "num_seeds=2"])
     trainer = training.make_train(cfg)
     _, metrics, final = jax.jit(trainer.train)(training.seed_keys(cfg))
