@@ -104,14 +104,15 @@ def test_inverted_pendulum_matches_brax_model_step_for_step():
     Measured: at most 1e-6 apart. (Past termination the pole can swing into its
     +-90 degree hinge limit, where 1 and 100 solver iterations do differ; no
     episode ever reaches that state.)"""
-    import brax.envs
-
     from ahpso_jax.envs.brax_env import _quiet
 
+    with _quiet():
+        import brax.envs
+
     def quietly(f):  # Brax's own functions, called here directly, with the adapter's filter on their warnings
-        def call(*args):
+        def call(*args, **kwargs):
             with _quiet():
-                return f(*args)
+                return f(*args, **kwargs)
         return call
 
     brax_env = quietly(brax.envs.get_environment)("inverted_pendulum", backend="mjx")
@@ -387,8 +388,8 @@ def test_ppo_trains_through_the_brax_adapter_and_its_reset_pool():
     env's episodes end every 4 steps (the time limit), so each restarts several times a rollout
     from its pooled state; the program holds the rollout and the final evaluation's episode loop,
     the loop the swarm's fitness and critic episodes also run. The env is Brax's `fast` (Brax's
-    own env for unit tests: no physics, so the program compiles in seconds where
-    brax/inverted_pendulum's took ~2 min here); Brax's MJX physics through this adapter is
+    own env for unit tests: no physics, so the program builds in ~5 s where
+    brax/inverted_pendulum's takes ~40 s here); Brax's MJX physics through this adapter is
     `test_inverted_pendulum_matches_brax_model_step_for_step`'s."""
     from ahpso_jax import config, training
 

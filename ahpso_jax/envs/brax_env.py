@@ -25,6 +25,7 @@ import contextlib
 import warnings
 
 import chex
+import jax
 
 from ahpso_jax.envs.core import Env
 from ahpso_jax.errors import ConfigError
@@ -75,7 +76,9 @@ def make_brax(name: str, backend: str = "mjx", max_episode_steps: int | None = N
         from brax import envs as brax_envs
 
         brax_env = brax_envs.get_environment(name[len(PREFIX):], backend=backend)
-        obs_size = int(brax_env.observation_size)  # a property that runs a reset: once, quietly
+        # Brax's `observation_size` runs a reset op by op (~30 s for the MJX inverted pendulum on
+        # this CPU); the reset's shapes need only its trace
+        obs_size = int(jax.eval_shape(brax_env.reset, jax.random.PRNGKey(0)).obs.shape[-1])
 
     def core_reset(key):
         with _quiet():
