@@ -85,11 +85,11 @@ def test_pairwise_dot_actor_equals_the_matmul_actor_per_particle():
     for num_actions, obs_dim in ((2, 4), (None, 5)):  # discrete and Gaussian heads; an odd width pads
         actor = networks.Actor(hidden=(64,), num_actions=num_actions)
         keys = jax.random.split(jax.random.PRNGKey(0), 6)
-        params = jax.vmap(lambda k: actor.init(k, jnp.zeros(obs_dim)))(keys)
+        params = jax.jit(jax.vmap(lambda k: actor.init(k, jnp.zeros(obs_dim))))(keys)
         obs = jax.random.normal(jax.random.PRNGKey(1), (6, 3, obs_dim))
         pairwise = actor.clone(dot_general=networks.pairwise_dot)
-        want = jax.vmap(actor.apply)(params, obs)
-        got = jax.vmap(pairwise.apply)(params, obs)
+        want = jax.jit(jax.vmap(actor.apply))(params, obs)
+        got = jax.jit(jax.vmap(pairwise.apply))(params, obs)
         for w, g in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
             np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-6)
 
@@ -104,23 +104,23 @@ def test_dense_dot_gradients_equal_the_plain_dots():
     ours = plain.clone(dot_general=networks.dense_dot)
     params = plain.init(jax.random.PRNGKey(0), jnp.zeros(4))
     assert dots.FEW_ROWS == 16
-    for shape in ((128, 4), (8, 16, 4), (4, 4), (1, 16, 4)):
+    for shape in ((128, 4), (8, 16, 4), (4, 4), (1, 16, 4)):  # jitted, as training runs them (and op by op is slow)
         obs = jax.random.normal(jax.random.PRNGKey(1), shape)
-        np.testing.assert_allclose(np.asarray(ours.apply(params, obs)), np.asarray(plain.apply(params, obs)),
-                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(jax.jit(ours.apply)(params, obs)),
+                                   np.asarray(jax.jit(plain.apply)(params, obs)), rtol=1e-5, atol=1e-6)
         weights = jax.random.normal(jax.random.PRNGKey(2), shape[:-1] + (2,))
 
         def loss(actor, params, obs):
             return jnp.sum(jnp.tanh(actor.apply(params, obs)) * weights)
 
         for argnum in (0, 1):  # the params' gradient, then the input's
-            want = jax.grad(lambda *a: loss(plain, *a), argnum)(params, obs)
-            got = jax.grad(lambda *a: loss(ours, *a), argnum)(params, obs)
+            want = jax.jit(jax.grad(lambda *a: loss(plain, *a), argnum))(params, obs)
+            got = jax.jit(jax.grad(lambda *a: loss(ours, *a), argnum))(params, obs)
             for w, g in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
                 np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
     seeds = jax.vmap(lambda k: plain.init(k, jnp.zeros(4)))(jax.random.split(jax.random.PRNGKey(3), 3))
     obs = jax.random.normal(jax.random.PRNGKey(4), (3, 32, 4))
-    per_seed = lambda actor: jax.vmap(jax.grad(lambda p, o: jnp.sum(actor.apply(p, o) ** 2)))(seeds, obs)
+    per_seed = lambda actor: jax.jit(jax.vmap(jax.grad(lambda p, o: jnp.sum(actor.apply(p, o) ** 2))))(seeds, obs)
     for w, g in zip(jax.tree.leaves(per_seed(plain)), jax.tree.leaves(per_seed(ours))):
         np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
     assert any(np.abs(np.asarray(g)).max() > 1e-3 for g in jax.tree.leaves(per_seed(ours)))  # not all zeros
