@@ -26,10 +26,10 @@ def test_forward_mode_autodiff_through_the_networks(backend):
         for module in (networks.make_actor(env, cfg.network), networks.make_critic(cfg.network)):
             for rows in (4, 64):  # a rollout's few rows (the pairwise form on CPU) and a minibatch's
                 obs = jax.random.normal(jax.random.PRNGKey(rows), (rows, env.obs_size))
-                params = module.init(jax.random.PRNGKey(0), obs)
+                params = jax.jit(module.init)(jax.random.PRNGKey(0), obs)  # jitted, as training runs them
                 tangent = jax.tree.map(jnp.ones_like, params)
-                got = jax.jvp(lambda p: module.apply(p, obs), (params,), (tangent,))
-                want = jax.jvp(lambda p: _plain(module).apply(p, obs), (params,), (tangent,))
+                got = jax.jit(lambda p, t: jax.jvp(lambda p: module.apply(p, obs), (p,), (t,)))(params, tangent)
+                want = jax.jit(lambda p, t: jax.jvp(lambda p: _plain(module).apply(p, obs), (p,), (t,)))(params, tangent)
                 for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
                     np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-5)
 
@@ -43,15 +43,16 @@ def test_one_policy_in_the_rollout_the_update_the_swarm_and_the_evaluation(backe
     cfg = config.load(["env=cartpole"])
     with kernels.forced(backend):
         actor = networks.make_actor(env, cfg.network)
-        particles = jax.vmap(lambda k: actor.init(k, jnp.zeros(env.obs_size)))(jax.random.split(jax.random.PRNGKey(0), 5))
+        init = jax.jit(jax.vmap(lambda k: actor.init(k, jnp.zeros(env.obs_size))))  # jitted, as training runs them
+        particles = init(jax.random.split(jax.random.PRNGKey(0), 5))
         obs = jax.random.normal(jax.random.PRNGKey(1), (5, 64, env.obs_size))
-        reference = jax.vmap(_plain(actor).apply)(particles, obs)
+        reference = jax.jit(jax.vmap(_plain(actor).apply))(particles, obs)
         swarm_actor = actor.clone(dot_general=kernels.pairwise_dot)
+        rollout = lambda p, o: jnp.concatenate([actor.apply(p, o[i:i + 4]) for i in range(0, 64, 4)])  # noqa: E731
         for name, logits in {
-            "rollout": jax.vmap(lambda p, o: jnp.concatenate([actor.apply(p, o[i:i + 4]) for i in range(0, 64, 4)]))(
-                particles, obs),
-            "update": jax.vmap(actor.apply)(particles, obs),
-            "swarm": jax.vmap(swarm_actor.apply)(particles, obs),
+            "rollout": jax.jit(jax.vmap(rollout))(particles, obs),
+            "update": jax.jit(jax.vmap(actor.apply))(particles, obs),
+            "swarm": jax.jit(jax.vmap(swarm_actor.apply))(particles, obs),
             "evaluation": jax.jit(jax.vmap(actor.apply))(particles, obs),
         }.items():
             np.testing.assert_allclose(np.asarray(logits), np.asarray(reference), rtol=1e-6, atol=1e-6, err_msg=name)
@@ -81,9 +82,11 @@ def test_the_swarm_optimises_with_the_plain_random_numbers():
     sphere = lambda x: jnp.sum((x - 1.0) ** 2)
     x0 = jnp.zeros(8)
     with kernels.forced("gpu"):
-        best, _, history = swarm.minimize(sphere, x0, jax.random.PRNGKey(0), swarm.AHPSOConfig(iterations=60))
-        words = kernels.random_words(jax.random.PRNGKey(0), (4,), stream=0)
-        u = kernels.standard_cauchy(jnp.linspace(0.0, 1.0 - 2.0**-23, 101))
+        best, _, history = jax.jit(lambda k: swarm.minimize(sphere, x0, k, swarm.AHPSOConfig(iterations=60)))(
+            jax.random.PRNGKey(0))
+        words = jax.jit(lambda k: kernels.random_words(k, (4,), stream=0))(jax.random.PRNGKey(0))
+        u = jax.jit(kernels.standard_cauchy)(jnp.linspace(0.0, 1.0 - 2.0**-23, 101))
     assert float(sphere(best)) < 0.05 * float(sphere(x0))
     assert np.isfinite(np.asarray(u)).all() and abs(float(u[50])) < 1e-3
-    assert not np.array_equal(np.asarray(words[0]), np.asarray(kernels.random_words(jax.random.PRNGKey(0), (4,), 0)[0]))
+    philox = jax.jit(lambda k: kernels.random_words(k, (4,), stream=0))(jax.random.PRNGKey(0))
+    assert not np.array_equal(np.asarray(words[0]), np.asarray(philox[0]))
