@@ -35,9 +35,9 @@ import numpy as np
 
 from ahpso_jax import envs
 from ahpso_jax import sweep as sweep_lib
-from ahpso_jax.tracing import trace_once
 from ahpso_jax.algos import networks, registry
 from ahpso_jax.algos.evaluation import make_evaluate
+from ahpso_jax.tracing import trace_once
 
 
 PROGRESS_REPORTS = 256  # at most, a run; a run sharded over devices: SHARDED_PROGRESS_REPORTS

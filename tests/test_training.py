@@ -49,8 +49,9 @@ def test_traced_once_and_four_seeds_are_one_program():
 
 
 # the loops that step the env in one segment: PPO's rollout; `eval_every`'s episodes; the hybrid's
-# rollout and its phase's fitness, critic and adopted-actor episodes; with reuse the cycle's first
-# iteration is a `lax.cond` of two (with and without the reused episodes) before the scan of the rest
+# rollout and its phase's three (the swarm's start evaluation, the evaluations in its move loop, the
+# adopted actor's fresh episodes); with reuse the cycle's first iteration is a `lax.cond` of two
+# rollouts (with and without the reused episodes) before the scan of the rest
 @pytest.mark.parametrize("overrides, loops", [
     (["algo=ppo"], 1),
     (["algo=ppo", "eval_every=1"], 2),
