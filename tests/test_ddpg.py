@@ -1,9 +1,8 @@
-"""DDPG: replay buffer, Polyak averaging, the critic target, determinism, learning."""
+"""DDPG: replay buffer, Polyak averaging, the critic target, determinism (its learning test is in test_learning.py)."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 from ahpso_jax import config, training
 from ahpso_jax.algos import ddpg
@@ -57,16 +56,6 @@ def test_same_seed_same_metrics():
     assert len(trainer.traces) == 1
     assert np.isfinite(a["critic_loss"][-1]).all()
     assert not np.array_equal(a["critic_loss"][:, 0], a["critic_loss"][:, 1])
-
-
-@pytest.mark.slow
-def test_ddpg_solves_inverted_pendulum(trained, tmp_path):
-    summary = trained("algo=ddpg", "env=inverted_pendulum", "seed=0", "total_timesteps=40000")
-    assert summary["final_return"][0] >= 450, summary["final_return"]
-    import ahpso_jax
-
-    action = ahpso_jax.load_policy(tmp_path / "run")(np.zeros(4))
-    assert action.shape == (1,) and -3.0 <= float(action[0]) <= 3.0
 
 
 def test_critic_target_ignores_a_non_finite_next_state_at_termination():

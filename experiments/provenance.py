@@ -1,0 +1,104 @@
+"""What produced a result: the stamp every file under `experiments/results/` carries.
+
+`stamp()` gives the commit (and whether the work tree had uncommitted changes), the command,
+the jax version, the device (JAX's backend, the CPU's model and its widest vector instruction
+set, since XLA's CPU code and so the floats differ between AVX2 and AVX-512), the core count
+and the date. `stamp_lines` writes it as the first lines of a Markdown file; a JSON or CSV
+result keeps it under the key "stamp". Importing this module changes nothing (no CPU split).
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def _git(*args: str) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=30,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def cpu() -> str:
+    """The CPU's model name and its widest vector instruction set, e.g. 'AMD EPYC (AVX2)'."""
+    model, flags = platform.processor() or platform.machine(), set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            name, _, value = line.partition(":")
+            if name.strip() == "model name":
+                model = value.strip()
+            elif name.strip() == "flags":
+                flags = set(value.split())
+    except OSError:
+        pass
+    isa = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2" if flags else "unknown ISA"
+    return f"{model} ({isa})"
+
+
+def stamp(argv: list[str] | None = None) -> dict:
+    """The provenance of a result made by this process now (the command is `sys.argv`'s)."""
+    import jax
+
+    argv = sys.argv if argv is None else argv
+    return {
+        "commit": _git("rev-parse", "HEAD") or "unknown",
+        "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
+        "command": " ".join(["python", *argv]),
+        "jax": jax.__version__,
+        "device": f"{jax.default_backend()}: {cpu()}",
+        "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "date": datetime.date.today().isoformat(),
+    }
+
+
+def stamp_lines(s: dict) -> str:
+    """The stamp as the quoted line that opens a Markdown results file."""
+    tree = "+uncommitted changes" if s["dirty"] else ""
+    return (f"> stamp: {s['date']} | commit {s['commit'][:12]}{tree} | jax {s['jax']} | {s['device']}, "
+            f"{s['cores']} cores | `{s['command']}`\n\n")
+
+
+def write_csv(path: Path, header: list[str], rows, s: dict) -> None:
+    """A CSV (gzipped where `path` ends in .gz) whose first line is `# stamp: {json}`."""
+    import csv
+    import gzip
+    import json
+
+    opener = gzip.open if str(path).endswith(".gz") else open
+    with opener(path, "wt", newline="") as f:
+        f.write(f"# stamp: {json.dumps(s)}\n")
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def read_csv(path: Path) -> tuple[dict | None, list[dict]]:
+    """(stamp or None, rows as dicts) of a CSV written by `write_csv` (or a plain one)."""
+    import csv
+    import gzip
+    import json
+
+    opener = gzip.open if str(path).endswith(".gz") else open
+    with opener(path, "rt", newline="") as f:
+        lines = f.read().splitlines()
+    s = None
+    if lines and lines[0].startswith("# stamp: "):
+        s = json.loads(lines[0][len("# stamp: "):])
+        lines = lines[1:]
+    return s, list(csv.DictReader(lines))
+
+
+def png_metadata(s: dict) -> dict:
+    """`savefig(..., metadata=png_metadata(s))`: the stamp in the PNG's text chunk."""
+    import json
+
+    return {"Description": "stamp: " + json.dumps(s)}
