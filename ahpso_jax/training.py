@@ -46,7 +46,7 @@ SHARDED_PROGRESS_REPORTS = 32  # each report sums across the devices: a synchron
 # reports): a short run reports once per STEPS_PER_REPORT env steps a row, and at least
 # MIN_PROGRESS_REPORTS times.
 STEPS_PER_REPORT = 16384
-EVAL_KEY = 0xE7A1  # `eval_every`'s start states: fold_in(PRNGKey(EVAL_KEY), segment), shared by all rows
+EVAL_KEY = 0xE7A1  # `eval_every`'s start states: fold_in(PRNGKey(EVAL_KEY), PPO iteration), shared by all rows
 MIN_PROGRESS_REPORTS = 16
 CALLS_AT_LEAST = 16  # the CLI runs a run in at least this many calls of the chunk program (train.py)
 
@@ -300,10 +300,11 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
     def evaluate_during(state, i):
         """`eval_return` [per_segment, local rows]: NaN but on the last iteration of every
         `eval_segments`-th segment, where each row's actor plays `eval_episodes` deterministic
-        episodes from start states drawn from the segment's index alone: the same for every row,
-        algorithm and run, so evaluations pair across seeds and runs."""
+        episodes from start states drawn from the index of that PPO iteration alone: the same for
+        every row, algorithm and run, so evaluations pair across seeds, runs and algorithms (PPO's
+        iteration 9 and AHPSO-PPO's, in its second cycle, play the same episodes)."""
         rows = jax.tree.leaves(state)[0].shape[0]
-        key = jax.random.fold_in(jax.random.PRNGKey(EVAL_KEY), i)
+        key = jax.random.fold_in(jax.random.PRNGKey(EVAL_KEY), (i + 1) * per_segment - 1)
 
         def play(state):
             return over_seeds(lambda st: evaluate(params_of(st)["actor"], key, cfg.eval_episodes).returns.mean(),

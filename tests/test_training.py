@@ -100,8 +100,8 @@ def test_gymnax_envs_train_as_one_program(name, algo):
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo"])
 def test_eval_every_scores_the_actor_on_shared_fresh_episodes(algo):
     """`eval_every`: a deterministic evaluation every N PPO iterations and at the end (NaN between),
-    from start states that depend on the segment alone (the same for every seed); the last one
-    scores the final actor. No eval_return at all without it."""
+    from start states that depend on the PPO iteration alone (the same for every seed and
+    algorithm); the last one scores the final actor. No eval_return at all without it."""
     extra = ["total_timesteps=5120", "swarm.num_particles=4", "swarm.iterations=2", "max_episode_steps=60"]
     cfg = config.load(TINY + extra + [f"algo={algo}", "eval_every=5", "num_seeds=2"])
     trainer = training.make_train(cfg)
@@ -111,7 +111,7 @@ def test_eval_every_scores_the_actor_on_shared_fresh_episodes(algo):
     np.testing.assert_array_equal(np.isfinite(evals).all(axis=1), np.arange(10) % 5 == 4)
     assert np.isnan(evals[np.arange(10) % 5 != 4]).all()
     evaluate = training.make_evaluate(trainer.env, trainer.actor, deterministic=True)
-    key = jax.random.fold_in(jax.random.PRNGKey(training.EVAL_KEY), trainer.num_segments - 1)
+    key = jax.random.fold_in(jax.random.PRNGKey(training.EVAL_KEY), trainer.num_iterations - 1)
     for seed in range(2):
         params = jax.tree.map(lambda x: x[seed], trainer.params_of(state)["actor"])
         expected = float(evaluate(params, key, cfg.eval_episodes).returns.mean())
