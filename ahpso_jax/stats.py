@@ -102,6 +102,29 @@ def first_sustained(curve, threshold: float, window: int) -> np.ndarray:
     return np.where(held.any(axis=0), held.argmax(axis=0), -1)
 
 
+def after_first_solve(curve, solved: float, below: float) -> dict:
+    """Does a seed hold a task once it has solved it? Per seed, over the iterations after its first
+    one at or above `solved` (the task's maximum, say): `share_below`, the share of them whose
+    return is below `below`; `longest_dip`, the most of them in a row below it; `lowest`, the
+    lowest return among them. NaN for a seed that never solved (or solved on its last iteration);
+    `fell` is 1 where any later iteration was below `below`, else 0 (NaN likewise)."""
+    x = np.asarray(curve, float)
+    seeds = x.shape[1]
+    out = {k: np.full(seeds, np.nan) for k in ("share_below", "longest_dip", "lowest", "fell")}
+    first = first_sustained(x, solved, 1)
+    for s in range(seeds):
+        if first[s] < 0 or first[s] == x.shape[0] - 1:
+            continue
+        later = x[first[s] + 1:, s]
+        dip = np.nan_to_num(later, nan=np.inf) < below  # NaN (no episode ended) is not a fall
+        runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], dip.astype(int), [0]]))))[::2]
+        out["share_below"][s] = dip.mean()
+        out["longest_dip"][s] = runs.max() if len(runs) else 0
+        out["lowest"][s] = np.nanmin(later)
+        out["fell"][s] = float(dip.any())
+    return out
+
+
 def return_at_budget(curve, env_steps, budget: float, window: int = 5) -> np.ndarray:
     """Per seed, the mean return of the last `window` iterations that ended within `budget` real env
     steps; NaN for a seed whose run ended before the budget (it has no number there) or whose
@@ -116,18 +139,22 @@ def return_at_budget(curve, env_steps, budget: float, window: int = 5) -> np.nda
 
 
 def mean_return_per_step(curve, env_steps, budget: float) -> np.ndarray:
-    """Per seed, the area under the return curve over real env steps [0, budget], divided by
-    `budget`: the return averaged over every env step spent (each iteration's return weighted by
-    the steps it took; before the first finished episode the return counts as 0). NaN for a seed
-    whose run ended before the budget."""
-    x, steps = np.nan_to_num(np.asarray(curve, float)), np.asarray(env_steps, float)
+    """Per seed, the area under the return curve over real env steps [0, budget], divided by the
+    steps it covers: the return averaged over every env step spent (each iteration's return
+    weighted by the steps it took). An iteration with no return (NaN: no episode has finished
+    yet) is missing, not 0, so its steps are left out of both sums; a 0 would flatter a run on a
+    task whose returns are negative. NaN for a seed whose run ended before the budget or that has
+    no return within it."""
+    x, steps = np.asarray(curve, float), np.asarray(env_steps, float)
     out = np.full(x.shape[1], np.nan)
     for s in range(x.shape[1]):
         if steps[-1, s] < budget:
             continue
         ends = np.minimum(steps[:, s], budget)
         spans = np.diff(np.concatenate([[0.0], ends]))
-        out[s] = float((spans * x[:, s]).sum() / budget)
+        known = np.isfinite(x[:, s]) & (spans > 0)
+        if known.any():
+            out[s] = float((spans[known] * x[known, s]).sum() / spans[known].sum())
     return out
 
 

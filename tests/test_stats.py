@@ -66,10 +66,15 @@ def test_return_at_budget_and_per_step_area():
     np.testing.assert_array_equal(stats.return_at_budget(curve, steps, 25, window=2), [1.5, np.nan])
     np.testing.assert_array_equal(stats.return_at_budget(curve, steps, 40, window=1), [4.0, np.nan])  # seed 1 ended at 400 >= 40
     np.testing.assert_array_equal(stats.return_at_budget(curve, steps, 300, window=2), [np.nan, 5.0])  # seed 0 ended at 40
-    # area per step over [0, 30]: (10 * 1 + 10 * 2 + 10 * 3) / 30 = 2; seed 1 [0, 300]: (100*1 + 0 + 100*5) / 300
+    # area per step over [0, 30]: (10 * 1 + 10 * 2 + 10 * 3) / 30 = 2; seed 1 [0, 300]: its NaN iteration
+    # (no episode ended) is missing, not 0: (100 * 1 + 100 * 5) / 200
     np.testing.assert_allclose(stats.mean_return_per_step(curve, steps, 30)[0], 2.0)
-    np.testing.assert_allclose(stats.mean_return_per_step(curve, steps, 300)[1], 2.0)
+    np.testing.assert_allclose(stats.mean_return_per_step(curve, steps, 300)[1], 3.0)
     assert np.isnan(stats.mean_return_per_step(curve, steps, 45)[0])  # seed 0's run ended at 40
+    # negative returns: a run that has finished nothing yet is not credited with 0 (the mean would be -6.7)
+    late = np.array([[np.nan], [-10.0], [-10.0]])
+    np.testing.assert_allclose(stats.mean_return_per_step(late, np.array([[10.0], [20.0], [30.0]]), 30), [-10.0])
+    assert np.isnan(stats.mean_return_per_step(np.full((2, 1), np.nan), np.array([[10.0], [20.0]]), 20)[0])
 
 
 def test_paired_improvement_pairs_seeds():
@@ -85,3 +90,16 @@ def test_paired_improvement_pairs_seeds():
     y_nan = y.copy()
     y_nan[0] = np.nan
     assert stats.paired_improvement(x, y_nan, reps=100)[3] == 7  # a seed without a number on either side drops out
+
+
+def test_after_first_solve_counts_only_what_follows_each_seeds_first_solve():
+    curve = np.array([[400, 100], [500, 200], [300, 300], [440, 500], [500, np.nan], [430, 500]], float)
+    # seed 0: solved at iteration 1; after it 300, 440, 500, 430: three below 450, the longest run 2, lowest 300
+    # seed 1: solved at iteration 3; after it NaN (no episode ended: not a fall) and 500
+    out = stats.after_first_solve(curve, 500, 450)
+    np.testing.assert_allclose(out["share_below"], [0.75, 0.0])
+    np.testing.assert_array_equal(out["longest_dip"], [2, 0])
+    np.testing.assert_array_equal(out["lowest"], [300, 500])
+    np.testing.assert_array_equal(out["fell"], [1, 0])
+    never = stats.after_first_solve(np.array([[100.0], [499.0]]), 500, 450)
+    assert np.isnan(never["share_below"][0]) and np.isnan(never["fell"][0])
