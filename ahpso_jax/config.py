@@ -128,9 +128,10 @@ class SwarmConfig:
     accept: str = "always"  # always: theta <- gbest (Algorithm 1) | verified: only if better on fresh episodes
     accept_episodes: int = 10  # verified: episodes for gbest and for the PPO actor, the same start states
     reuse: str = "none"  # ppo_batch: the critic_episodes join the next PPO iteration's batch (docs/ahpso.md)
-    # spending only what helps (null: Algorithm 1, every phase whole). A phase stops once gbest's fitness
-    # return reaches stop_at_return (e.g. the task's cap) or after `patience` evaluations in a row without
-    # a gbest improvement; no phase runs in a cycle whose mean training return is at or above skip_above.
+    # budgets (null: Algorithm 1, every phase whole but for the exact stop at the task's maximum return,
+    # hybrid.search). A phase stops once gbest's fitness return reaches stop_at_return or after `patience`
+    # evaluations in a row without a gbest improvement; no phase runs in a cycle whose mean training
+    # return is at or above skip_above.
     stop_at_return: Optional[float] = None
     patience: Optional[int] = None
     skip_above: Optional[float] = None

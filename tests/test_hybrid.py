@@ -365,6 +365,33 @@ def test_a_stopped_phase_is_the_full_phase_cut_short(rule):
     assert float(stopped.swarm.gbest_fitness) == g[k]
 
 
+@pytest.mark.parametrize("env_name,seeds", [("cartpole", 2), ("inverted_pendulum", 1)])
+def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps(env_name, seeds):
+    """A phase stops once gbest scores the task's maximum return (`Env.max_return`): the whole run's
+    metrics are the full phases' bit for bit (the same task with no declared maximum), but the
+    swarm's step counts (fewer) and its mutation count (the skipped moves draw none). One seed runs
+    the stop as a real branch; two, vmapped, as a select."""
+    import dataclasses
+
+    cfg = config.load(TINY + ["algo=ahpso_ppo", f"env={env_name}", f"num_seeds={seeds}", "max_episode_steps=100",
+                              "swarm.iterations=4", "total_timesteps=10240"])
+    env = training.make_env(cfg)
+    assert env.max_return == 100.0
+    runs = {}
+    for name, e in (("stopped", env), ("full", dataclasses.replace(env, max_step_reward=None))):
+        trainer = training.make_train(cfg, env=e)
+        runs[name] = jax.tree.map(np.asarray, jax.jit(trainer.train)(training.seed_keys(cfg)))
+    (s_state, stopped, s_final), (f_state, full, f_final) = runs["stopped"], runs["full"]
+    steps = ("env_steps_swarm_phase", "env_steps_swarm_simulated_phase", "swarm_mutations")
+    for k in full:
+        if k not in steps:
+            np.testing.assert_array_equal(stopped[k], full[k], err_msg=k)
+    chex.assert_trees_all_equal(s_state.ppo.params, f_state.ppo.params)
+    np.testing.assert_array_equal(s_final, f_final)
+    assert (stopped["env_steps_swarm_phase"] <= full["env_steps_swarm_phase"]).all()
+    assert stopped["env_steps_swarm_phase"].sum() < full["env_steps_swarm_phase"].sum()  # some phase stopped
+
+
 def test_skip_above_runs_no_phase_while_ppos_return_is_above_it():
     """`swarm.skip_above`: a cycle whose mean training return is at or above it runs no phase (the
     actor, the critic and the steps as with the swarm off, the phase's metrics NaN); below it, the

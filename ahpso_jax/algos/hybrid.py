@@ -27,8 +27,11 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   counted as swarm steps) and adopts gbest only if its mean return there is
   strictly higher.
 - the phase evaluates the start and every one of its `swarm.iterations` moves,
-  the last included (Algorithm 1's order; `swarm.state.run`). Budgets, all off
-  by default (not the paper): `swarm.stop_at_return` and `swarm.patience` cut
+  the last included (Algorithm 1's order; `swarm.state.run`). It stops once
+  gbest scores the task's maximum return, where the env declares one
+  (`Env.max_return`): an exact shortcut, since gbest moves only on a strictly
+  better fitness, so the phase adopts what the full phase would have. Budgets,
+  all off by default (not the paper): `swarm.stop_at_return` and `swarm.patience` cut
   a phase short, `swarm.skip_above` skips the phase of a cycle whose mean
   training return is at or above it.
 - the critic learns from the phase (`swarm.critic_update`, section 4: the
@@ -189,6 +192,9 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     swarm_on = s.iterations > 0
     reuse = s.reuse == "ppo_batch"
     fresh_episodes = s.critic_update or reuse  # the adopted actor's fresh episodes are played
+    # a phase stops at the first of: the task's maximum return (exact), the user's stop_at_return
+    caps = [r for r in (env.max_return, s.stop_at_return) if r is not None]
+    stop_at_return = min(caps) if caps else None
     nothing_to_reuse = no_episodes(env, s.critic_episodes) if reuse else None  # the first cycle's, a skipped phase's
 
     def init(key) -> HybridState:
@@ -206,10 +212,13 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
 
     def search(x0, unravel, fixed, key):
         """Eq 6-21 from x0 in Algorithm 1's order (as `swarm.state.run`): the start is evaluated,
-        then each of the `swarm.iterations` moves, the last one included. With `swarm.stop_at_return`
-        or `swarm.patience` the phase stops early: the remaining iterations are skipped (no move, no
-        episode, no step), so a stopped phase is the full phase cut short. Returns (final state,
-        history [iterations + 1], row 0 the start)."""
+        then each of the `swarm.iterations` moves, the last one included. The phase stops early
+        once gbest's return reaches the task's maximum (`env.max_return`, where the env declares
+        one; exact: gbest changes only on a strictly better fitness, so no later move can change
+        what the phase adopts), or by `swarm.stop_at_return` or `swarm.patience` (budgets, not
+        exact). The remaining iterations are skipped (no move, no episode, no step), so a stopped
+        phase is the full phase cut short. Returns (final state, history [iterations + 1], row 0
+        the start)."""
         k_first, k_rest = jax.random.split(key)
 
         def told(carry, k_eval, mutated):
@@ -227,12 +236,12 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                 moved = algo.move(k_move, carry[0], swarm_cfg)
                 return told((moved, carry[1]), k_eval, moved.mutated)
 
-            if s.stop_at_return is None and s.patience is None:
+            if stop_at_return is None and s.patience is None:
                 return step(carry)
             state, since = carry
             stop = jnp.bool_(False)
-            if s.stop_at_return is not None:
-                stop |= -state.gbest_fitness >= s.stop_at_return
+            if stop_at_return is not None:
+                stop |= -state.gbest_fitness >= stop_at_return
             if s.patience is not None:
                 stop |= since >= s.patience
             zero = jnp.zeros((), jnp.int32)

@@ -61,6 +61,11 @@ class Env:
     state per env and reuses it for every episode that env begins within the
     rollout, instead of one fresh start state per env per step (`ppo.rollout`,
     `ddpg`).
+
+    `max_step_reward`: an upper bound on one step's reward, where the task has a known one (1 on
+    the balancing tasks); None where it has none or it is not known (it is never guessed). With
+    it, `max_return` bounds an episode's return, and a swarm phase stops once its best particle
+    scores it: nothing after that can be adopted (docs/ahpso.md).
     """
 
     name: str
@@ -73,10 +78,17 @@ class Env:
     core_reset: Callable[[jax.Array], tuple[Any, jax.Array]]
     core_step: Callable[[Any, jax.Array], tuple[Any, jax.Array, jax.Array, jax.Array]]
     reset_pool: bool = False
+    max_step_reward: float | None = None
 
     @property
     def discrete(self) -> bool:
         return self.num_actions is not None
+
+    @property
+    def max_return(self) -> float | None:
+        """The best return an episode can score (`max_step_reward` a step, `max_episode_steps`
+        steps); None where the task declares no bound."""
+        return None if self.max_step_reward is None else self.max_step_reward * self.max_episode_steps
 
     def reset(self, key: jax.Array) -> EnvState:
         core, obs = self.core_reset(key)

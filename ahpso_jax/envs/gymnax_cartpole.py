@@ -41,4 +41,5 @@ def make_cartpole(max_episode_steps: int = MAX_EPISODE_STEPS, pole_mass_scale: f
         max_episode_steps=max_episode_steps,
         core_reset=core_reset,
         core_step=core_step,
+        max_step_reward=1.0,
     )

@@ -125,6 +125,7 @@ def make_cartpole_mjx(max_episode_steps: int = 500, pole_mass_scale: float = 1.0
         max_episode_steps=max_episode_steps,
         core_reset=core_reset,
         core_step=core_step,
+        max_step_reward=1.0,
     )
 
 
@@ -163,4 +164,5 @@ def make_inverted_pendulum(max_episode_steps: int = 500, pole_mass_scale: float 
         max_episode_steps=max_episode_steps,
         core_reset=core_reset,
         core_step=core_step,
+        max_step_reward=1.0,
     )
