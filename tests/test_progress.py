@@ -48,7 +48,11 @@ def test_a_run_reports_once_per_steps_per_report_within_the_bounds(monkeypatch):
         jax.block_until_ready(jax.jit(trainer.train)(training.seed_keys(cfg)))
         return sorted(calls)
 
-    floor = reported(10**9)  # below the floor: 16 reports, every 6th of the 100 segments, and the last
-    assert floor == list(range(5, 100, 6)) + [99]
-    assert training.MIN_PROGRESS_REPORTS == 16
+    # the count's arithmetic, no program needed: below the floor, 16 reports (every 6th of 100
+    # segments); above the ceiling, 256 (every segment of 100); in between, one per STEPS_PER_REPORT
+    assert training.MIN_PROGRESS_REPORTS == 16 and training.PROGRESS_REPORTS == 256
+    assert training.progress_every(100, 3200, sharded=False) == 100 // 16 == 6  # 3200 // 16384 = 0 reports
+    assert training.progress_every(100, 10**9, sharded=False) == 1
+    assert training.progress_every(100, 10**9, sharded=True) == 100 // training.SHARDED_PROGRESS_REPORTS
+    # and the program sends them on those segments, and on the last
     assert reported(64) == list(range(1, 100, 2))  # 3200 / 64 = 50 reports: every 2nd segment

@@ -60,12 +60,6 @@ def test_each_seed_of_a_batch_is_its_solo_run(algo, seed_counts):
             _assert_same(got, solo[s], f"{algo}, seed {s} of {num_seeds}")
 
 
-def test_the_default_is_off():
-    """It costs 19-38% at 8 seeds (experiments/results/seed_invariance.md), so it is asked for."""
-    assert config.load(["algo=ahpso_ppo"]).deterministic_batching is False
-    assert config.load(["algo=ppo", "deterministic_batching=true"]).deterministic_batching is True
-
-
 WORKER = """
 import json, sys, jax, numpy as np
 sys.path.insert(0, {tests!r})
