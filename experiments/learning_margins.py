@@ -80,7 +80,7 @@ def write(results: dict) -> Path:
                      f"| {r['passed_of_8']} | {r['median']:.1f} | {r['test_margin']:+.1f} | {r['seconds']:.0f} "
                      f"| {r['stamp']['commit'][:12]}{'+' if r['stamp']['dirty'] else ''} |\n")
     out.with_suffix(".md").write_text("".join(lines))
-    out.with_suffix(".json").write_text(json.dumps({"cases": cases}, indent=1))
+    out.with_suffix(".json").write_text(json.dumps({"stamp": newest, "cases": cases}, indent=1))
     print("".join(lines))
     return out
 
