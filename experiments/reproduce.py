@@ -39,14 +39,14 @@ Writes `experiments/results/fig5_cartpole/` (or `fig6_inverted_pendulum/`):
 - `robustness.md`, `robustness.png`, `robustness.csv`: return against each
   perturbation's strength, IQM [95% CI], and P(AHPSO-PPO beats PPO) on the
   mean over all perturbed settings;
-- `per_seed.csv` (every number the tables are computed from) and `curves.csv`
-  (each seed's training return, env steps and time per PPO iteration, to
-  keep the file small as many rows per seed as the shortest run has: a run
-  k times longer keeps every k-th iteration (k rounded up) and its last, so
-  `ppo:same_steps` is thinned, and so are PPO's and DDPG's runs, a little
-  longer than AHPSO-PPO's whole cycles (292 iterations against 290 on
-  cartpole, 146 against 145 on the pendulum: every 2nd); the tables and
-  figures use every iteration).
+- `per_seed.csv` (every number the tables are computed from) and
+  `curves.csv.gz` (each seed's training and evaluation return, env steps and
+  time at every PPO iteration of every run), so every per-seed number
+  recomputes from the committed files (`tests/test_claims.py` does).
+
+Every file carries its stamp (`provenance.py`: commit, command, jax version,
+device, date): the first line of the Markdown and CSV files, a key of
+timing.json, the PNGs' text chunk.
 """
 
 from __future__ import annotations
@@ -66,8 +66,9 @@ import numpy as np  # noqa: E402
 from ahpso_jax import config, evaluate_run, stats  # noqa: E402
 from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
 from ahpso_jax.train import run  # noqa: E402
+from ahpso_jax.training import make_env  # noqa: E402
+from provenance import RESULTS, png_metadata, stamp, stamp_lines, write_csv  # noqa: E402
 
-RESULTS = Path(__file__).parent / "results"
 FIGURES = {"fig5": ("cartpole", (400, 475)), "fig6": ("inverted_pendulum", (400, 450))}
 # PPO iterations between deterministic evaluations on fresh episodes (`eval_every`): ~29 a run
 EVAL_EVERY = {"fig5": 10, "fig6": 5}
@@ -130,7 +131,7 @@ def same_steps_budget(hybrid: dict, cfg_overrides: list[str], env: str) -> str:
     return f"total_timesteps={steps}"
 
 
-def per_seed_numbers(summary: dict, curves: dict, thresholds, budgets) -> dict:
+def per_seed_numbers(summary: dict, curves: dict, thresholds, budgets, solved: float) -> dict:
     """The table's per-seed numbers.
 
     Time to a threshold three ways: the first iteration whose training return reaches it, and the
@@ -139,7 +140,10 @@ def per_seed_numbers(summary: dict, curves: dict, thresholds, budgets) -> dict:
     env steps and seconds: lower bounds. At each real-env-step budget: the training return (mean of
     the last 5 iterations within it), the return averaged over every env step spent up to it (area
     under the curve per step), and the deterministic evaluation return (fresh episodes, the last
-    evaluation within it); NaN where a run ended before the budget.
+    evaluation within it); NaN where a run ended before the budget. Holding the task: after the
+    seed's first training return of `solved` (the task's maximum), whether it fell below the
+    upper threshold again, the share of those iterations below it, the longest run of them and the
+    lowest return (`stats.after_first_solve`; NaN for a seed that never solved).
     """
     filled = forward_fill(curves["return"])
     evals = forward_fill(curves["eval"])
@@ -160,6 +164,9 @@ def per_seed_numbers(summary: dict, curves: dict, thresholds, budgets) -> dict:
         out[f"return_at_{b}"] = stats.return_at_budget(filled, curves["env_steps"], b)
         out[f"return_per_step_{b}"] = stats.mean_return_per_step(filled, curves["env_steps"], b)
         out[f"eval_at_{b}"] = stats.return_at_budget(evals, curves["env_steps"], b, window=1)
+    held = stats.after_first_solve(filled, solved, thresholds[-1])
+    for k in ("fell", "share_below", "longest_dip", "lowest"):
+        out[f"{k}_after_solve"] = held[k]
     return out
 
 
@@ -169,7 +176,7 @@ def fmt(triple, digits=0) -> str:
 
 
 def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict, thresholds, budgets,
-                reps: int) -> str:
+                reps: int, solved: float, s: dict) -> str:
     def ci(x, digits=0):  # IQM [95% CI] over the seeds that have a number
         x = np.asarray(x, float)
         x = x[np.isfinite(x)]
@@ -181,7 +188,8 @@ def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict
         return "n/a" if n == 0 else f"{point:.2f} [{lo:.2f}, {hi:.2f}]" + ("" if n == seeds else f" ({n} seeds)")
 
     kinds = [("first", "first crossing")] + [(f"stay{w}", f"stays {w} iterations") for w in STAY_WINDOWS]
-    lines = [f"# {env}: PPO, AHPSO-PPO, DDPG and the ablations, {seeds} seeds (0-{seeds - 1}, shared), shipped "
+    lines = [stamp_lines(s).rstrip(), "",
+             f"# {env}: PPO, AHPSO-PPO, DDPG and the ablations, {seeds} seeds (0-{seeds - 1}, shared), shipped "
              "defaults; IQM [95% CI] across seeds", "",
              "## Returns", "",
              "| run | final return | mean training return over the run | mean deterministic evaluation return "
@@ -233,6 +241,22 @@ def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict
                   + "; ".join(f"training return at {b:,}: {paired(hybrid[f'return_at_{b}'], same[f'return_at_{b}'])}"
                               for b in budgets) + "."]
 
+    below = thresholds[-1]
+    lines += ["", f"## Holding the solved task: per seed, the PPO iterations after its first training return of "
+              f"{solved:g}; paired against PPO on the share of them below {below} (lower is better)", "",
+              f"| run | seeds that solved | of them, fell below {below} again | share of later iterations below "
+              f"{below} | longest dip (iterations, most) | lowest return after solving | paired against PPO |",
+              "|---|---|---|---|---|---|---|"]
+    for name, num in numbers.items():
+        solved_seeds = np.isfinite(num["fell_after_solve"])
+        if not solved_seeds.any():
+            lines.append(f"| {name} | 0 | n/a | n/a | n/a | n/a | n/a |")
+            continue
+        versus = "" if name == "ppo" else paired(-num["share_below_after_solve"], -ppo["share_below_after_solve"])
+        lines.append(f"| {name} | {int(solved_seeds.sum())} | {int(np.nansum(num['fell_after_solve']))} | "
+                     f"{ci(num['share_below_after_solve'], 3)} | {np.nanmax(num['longest_dip_after_solve']):.0f} | "
+                     f"{np.nanmin(num['lowest_after_solve']):.0f} | {versus} |")
+
     lines += ["", "## The swarm's phases (all seeds together): how often gbest beat the PPO actor on its own fitness "
               "episodes, by how much, how often it was adopted, and under `verified` the gain that held on "
               "fresh episodes", "",
@@ -249,30 +273,21 @@ def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict
     return md
 
 
-def write_csvs(out: Path, numbers: dict, curves: dict) -> None:
-    with open(out / "per_seed.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        keys = list(next(iter(numbers.values())))
-        w.writerow(["run", "seed", *keys])
-        for name, num in numbers.items():
-            for s in range(len(num["final_return"])):
-                w.writerow([name, s, *(f"{num[k][s]:.6g}" for k in keys)])
-    points = min(c["return"].shape[0] for c in curves.values())
-    with open(out / "curves.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["run", "seed", "iteration", "env_steps", "wall_time_s", "return_mean", "eval_return"])
-        for name, c in curves.items():
-            n = c["return"].shape[0]
-            stride = -(-n // points)  # a longer run keeps every stride-th iteration and its last
-            rows = sorted(set(range(stride - 1, n, stride)) | {n - 1})
-            for s in range(c["return"].shape[1]):
-                for i in rows:
-                    r, e = c["return"][i, s], c["eval"][i, s]
-                    w.writerow([name, s, i + 1, int(c["env_steps"][i, s]), f"{c['wall'][i, s]:.2f}",
-                                "" if np.isnan(r) else f"{r:.1f}", "" if np.isnan(e) else f"{e:.1f}"])
+def write_csvs(out: Path, numbers: dict, curves: dict, s: dict) -> None:
+    keys = list(next(iter(numbers.values())))
+    write_csv(out / "per_seed.csv", ["run", "seed", *keys],
+              ([name, seed, *(f"{num[k][seed]:.6g}" for k in keys)] for name, num in numbers.items()
+               for seed in range(len(num["final_return"]))), s)
+    cell = lambda x: "" if np.isnan(x) else f"{x:.1f}"
+    write_csv(out / "curves.csv.gz", ["run", "seed", "iteration", "env_steps", "wall_time_s", "return_mean",
+                                      "eval_return"],
+              ([name, seed, i + 1, int(c["env_steps"][i, seed]), f"{c['wall'][i, seed]:.2f}",
+                cell(c["return"][i, seed]), cell(c["eval"][i, seed])]
+               for name, c in curves.items() for seed in range(c["return"].shape[1])
+               for i in range(c["return"].shape[0])), s)
 
 
-def plot(path: Path, title: str, curves: dict, thresholds, reps: int, max_iteration: int) -> None:
+def plot(path: Path, title: str, curves: dict, thresholds, reps: int, max_iteration: int, s: dict) -> None:
     """Mean training return (95% CI) per PPO iteration, real env step and second, and the
     deterministic evaluation return (IQM, 95% CI) per real env step."""
     import matplotlib
@@ -308,7 +323,7 @@ def plot(path: Path, title: str, curves: dict, thresholds, reps: int, max_iterat
     axes[0].legend(loc="lower right", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, metadata=png_metadata(s))
     plt.close(fig)
 
 
@@ -328,21 +343,18 @@ def robustness(run_dirs: dict, perturbations: dict, episodes: int) -> dict:
 
 
 def write_robustness(out: Path, env: str, seeds: int, results: dict, perturbations: dict, episodes: int,
-                     reps: int) -> str:
+                     reps: int, s: dict) -> str:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with open(out / "robustness.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["run", "perturbation", "value", "seed", "return_mean"])
-        for name, by_setting in results.items():
-            for (knob, v), returns in by_setting.items():
-                w.writerows([name, knob, v, s, f"{r:.2f}"] for s, r in enumerate(returns))
+    write_csv(out / "robustness.csv", ["run", "perturbation", "value", "seed", "return_mean"],
+              ([name, knob, v, seed, f"{r:.2f}"] for name, by_setting in results.items()
+               for (knob, v), returns in by_setting.items() for seed, r in enumerate(returns)), s)
     units = {"action_noise": "probability of a random action" if env.startswith("cartpole")
              else "std / half the action range", "obs_noise": "std, observation units"}
-    lines = [f"# {env}: final policies on perturbed environments, {seeds} seeds x {episodes} episodes, "
+    lines = [stamp_lines(s).rstrip(), "", f"# {env}: final policies on perturbed environments, {seeds} seeds x {episodes} episodes, "
              "one knob at a time; return IQM [95% CI] across seeds", ""]
     fig, axes = plt.subplots(1, len(perturbations), figsize=(4.2 * len(perturbations), 3.8), dpi=80, squeeze=False)
     for ax, (knob, values) in zip(axes[0], perturbations.items()):
@@ -365,7 +377,7 @@ def write_robustness(out: Path, env: str, seeds: int, results: dict, perturbatio
     axes[0][0].legend(fontsize=8)
     fig.suptitle(f"{env}: final policies on perturbed environments ({seeds} seeds)")
     fig.tight_layout()
-    fig.savefig(out / "robustness.png")
+    fig.savefig(out / "robustness.png", metadata=png_metadata(s))
     plt.close(fig)
     perturbed = {name: np.mean([r for (knob, v), r in by.items() if v != NOMINAL[knob]], axis=0)
                  for name, by in results.items()}
@@ -392,6 +404,7 @@ def main(argv=None):
     unknown = [a for a in ablations if a not in ABLATIONS]
     if unknown:
         ap.error(f"unknown ablation(s) {', '.join(unknown)}; valid: {', '.join(ABLATIONS)}")
+    s = stamp()  # the code as it is when the run starts
     env, thresholds = FIGURES[args.figure]
     seeds = 2 if args.quick else args.seeds
     out = args.out or RESULTS / f"{args.figure}_{env}"
@@ -410,19 +423,21 @@ def main(argv=None):
     episodes = 4 if args.quick else ROBUSTNESS_EPISODES
     robust = robustness({name: out / "runs" / name for name in MAIN}, perturbations, episodes)
     shutil.rmtree(out / "runs")  # what the tables need is in the CSVs
-    numbers = {name: per_seed_numbers(summaries[name], curves[name], thresholds, BUDGETS) for name in runs}
-    write_csvs(out, numbers, curves)
+    solved = make_env(run_config(env, [], 1, extra)).max_return  # the task's maximum
+    numbers = {name: per_seed_numbers(summaries[name], curves[name], thresholds, BUDGETS, solved) for name in runs}
+    write_csvs(out, numbers, curves, s)
     main_length = curves["ppo"]["return"].shape[0]
     plot(out / "figure.png", f"{env}: PPO, AHPSO-PPO and DDPG, {seeds} seeds",
-         {name: curves[name] for name in MAIN}, thresholds, min(reps, 1000), main_length)
+         {name: curves[name] for name in MAIN}, thresholds, min(reps, 1000), main_length, s)
     if ablations:
         plot(out / "ablations.png", f"{env}: AHPSO-PPO, PPO and the ablations, {seeds} seeds",
-             {name: curves[name] for name in runs if name != "ddpg"}, thresholds, min(reps, 1000), main_length)
-    md = write_table(out / "table.md", env, seeds, numbers, summaries, thresholds, BUDGETS, reps)
-    md += "\n" + write_robustness(out, env, seeds, robust, perturbations, episodes, reps)
-    (out / "timing.json").write_text(json.dumps(
-        {a: {k: s[k] for k in ("compile_time_s", "train_time_s", "wall_time_s")} for a, s in summaries.items()},
-        indent=2) + "\n")
+             {name: curves[name] for name in runs if name != "ddpg"}, thresholds, min(reps, 1000), main_length, s)
+    md = write_table(out / "table.md", env, seeds, numbers, summaries, thresholds, BUDGETS, reps, solved, s)
+    md += "\n" + write_robustness(out, env, seeds, robust, perturbations, episodes, reps, s)
+    timing = {a: {k: summary[k] for k in ("compile_time_s", "train_time_s", "wall_time_s")}
+              for a, summary in summaries.items()}
+    (out / "timing.json").write_text(json.dumps({"stamp": s, **timing}, indent=2) + "\n")
+    (out / "curves.csv").unlink(missing_ok=True)  # the thinned form of older runs
     print(md)
 
 

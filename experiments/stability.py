@@ -11,20 +11,22 @@ for the hybrids so a seed reruns alone to the same run):
 - `ahpso_ppo`: the hybrid's defaults;
 - `ahpso_ppo:unbounded_mutation`: eq 21 as the paper writes it, the Cauchy
   jump added after the velocity clamp with no bound of its own
-  (`swarm.bounded_mutation=false`): the suspected cause;
+  (`swarm.bounded_mutation=false`);
 - `ahpso_ppo:no_critic`: no critic update from the phase;
+- `ahpso_ppo:verified`: gbest adopted only if it beats the PPO actor on 10 fresh episodes;
 - `ahpso_ppo:stochastic`: fitness from the sampling policy (`swarm.deterministic=false`).
 
-For each seed it reports, over the last 60% of the PPO iterations (after
-PPO itself has solved the task on the shipped defaults): the share of
-iterations whose training return is below `--below` (90% of the cap), the
-mean training return there, and from the final actor the largest
-|weight| (PPO's own stay near 1) and the log-std of its Gaussian. Across
-seeds: IQM [95% CI], and the share of seeds on which the run holds at least
-as well as PPO's run of the same seed (paired; ties count half, so 0.5 is "as PPO").
+For each seed it reports, over the PPO iterations after the seed's *own* first solve (its first
+training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
+(90% of the maximum) again, the share of those iterations below it, the longest run of them in a
+row and the lowest return; from the final actor the largest |weight| (PPO's own stay near 1) and
+the log-std of its Gaussian. Across seeds: IQM [95% CI], and the share of seeds on which the run
+holds at least as well as PPO's run of the same seed (paired on the share below; ties count
+half, so 0.5 is "as PPO").
 
-Writes `experiments/results/stability_<env>.md`, `.csv` (per seed) and `.png`
-(mean training return per PPO iteration, 95% CI).
+Writes `experiments/results/stability_<env>.md`, `.csv` (per seed), `_curves.csv.gz` (every
+seed's training return per PPO iteration) and `.png` (mean training return per PPO iteration,
+95% CI), each stamped with the commit and command (`provenance.py`).
 """
 
 from __future__ import annotations
@@ -46,19 +48,19 @@ from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
 from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
 from ahpso_jax.train import run  # noqa: E402
 from ahpso_jax.training import make_env  # noqa: E402
+from provenance import RESULTS, png_metadata, stamp, stamp_lines, write_csv  # noqa: E402
 
-RESULTS = Path(__file__).parent / "results"
 HYBRID = ["algo=ahpso_ppo", "deterministic_batching=true"]
 RUNS = {
     "ppo": ["algo=ppo"],
     "ahpso_ppo": HYBRID,
     "ahpso_ppo:unbounded_mutation": HYBRID + ["swarm.bounded_mutation=false"],
     "ahpso_ppo:no_critic": HYBRID + ["swarm.critic_update=false"],
+    "ahpso_ppo:verified": HYBRID + ["swarm.accept=verified"],
     "ahpso_ppo:stochastic": HYBRID + ["swarm.deterministic=false"],
 }
 QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2"]
-LATE = 0.4  # the late part of a run: from 40% of its PPO iterations to the end
 
 
 def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path):
@@ -74,16 +76,15 @@ def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir:
     return forward_fill(returns), actor, cfg
 
 
-def per_seed(returns: np.ndarray, actor, below: float) -> dict:
-    n = returns.shape[0]
-    late = returns[int(LATE * n):]
+def per_seed(returns: np.ndarray, actor, solved: float, below: float) -> dict:
+    held = stats.after_first_solve(returns, solved, below)
     weights = {k: v for k, v in actor["params"].items() if k != "log_std"}
     largest = np.max([np.abs(np.asarray(w)).reshape(np.asarray(w).shape[0], -1).max(axis=1)
                       for w in jax.tree.leaves(weights)], axis=0)
     log_std = np.asarray(actor["params"]["log_std"]).reshape(returns.shape[1], -1)[:, 0] \
         if "log_std" in actor["params"] else np.full(returns.shape[1], np.nan)
-    return {"late_share_below": (late < below).mean(axis=0), "late_mean_return": late.mean(axis=0),
-            "largest_weight": largest, "log_std": log_std}
+    return {"fell": held["fell"], "share_below": held["share_below"], "longest_dip": held["longest_dip"],
+            "lowest": held["lowest"], "largest_weight": largest, "log_std": log_std}
 
 
 def main(argv=None):
@@ -102,31 +103,35 @@ def main(argv=None):
     extra = QUICK if args.quick else []
     out = args.out or RESULTS
     out.mkdir(parents=True, exist_ok=True)
+    s = stamp()  # the code as it is when the run starts
     curves, numbers = {}, {}
     for name in runs:
         overrides = RUNS[name]
         returns, actor, cfg = train(args.env, overrides, seeds, extra, out / "runs" / name.replace(":", "-"))
-        below = 0.9 * make_env(cfg).max_episode_steps  # the cap of these tasks: one reward a step
-        curves[name], numbers[name] = returns, per_seed(returns, actor, below)
+        solved = make_env(cfg).max_return  # the task's maximum: these tasks declare one
+        below = 0.9 * solved
+        curves[name], numbers[name] = returns, per_seed(returns, actor, solved, below)
         print(name, {k: np.round(v, 2).tolist() for k, v in numbers[name].items()}, flush=True)
     shutil.rmtree(out / "runs")
     reps = 200 if args.quick else stats.REPS
-    write(out, args.env, seeds, curves, numbers, below, reps)
+    write(out, args.env, seeds, curves, numbers, solved, below, reps, s)
 
 
-def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, below: float, reps: int) -> None:
+def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, solved: float, below: float, reps: int,
+          s: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     stem = out / f"stability_{env}"
-    with open(stem.with_suffix(".csv"), "w", newline="") as f:
-        w = csv.writer(f)
-        keys = list(next(iter(numbers.values())))
-        w.writerow(["run", "seed", *keys])
-        for name, num in numbers.items():
-            w.writerows([name, s, *(f"{num[k][s]:.6g}" for k in keys)] for s in range(seeds))
+    keys = list(next(iter(numbers.values())))
+    write_csv(stem.with_suffix(".csv"), ["run", "seed", *keys],
+              ([name, seed, *(f"{num[k][seed]:.6g}" for k in keys)] for name, num in numbers.items()
+               for seed in range(seeds)), s)
+    write_csv(out / f"stability_{env}_curves.csv.gz", ["run", "seed", "iteration", "return_mean"],
+              ([name, seed, i + 1, f"{r:.1f}"] for name, c in curves.items() for seed in range(seeds)
+               for i, r in enumerate(c[:, seed])), s)
 
     def ci(x, digits=2):
         x = np.asarray(x, float)
@@ -137,26 +142,30 @@ def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, below: f
         return f"{point:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
     ppo = numbers["ppo"]
-    n = curves["ppo"].shape[0]
-    lines = [f"# {env}: does the return stay up once the task is solved? {seeds} seeds (0-{seeds - 1}), shipped "
+    lines = [stamp_lines(s).rstrip(), "",
+             f"# {env}: does the return stay up once the task is solved? {seeds} seeds (0-{seeds - 1}), shipped "
              f"defaults; IQM [95% CI] across seeds", "",
-             f"Over PPO iterations {int(LATE * n) + 1}-{n} (the last {1 - LATE:.0%}): the share of iterations whose "
-             f"training return is below {below:g}, and the mean training return; from the final actor, the "
-             "largest |weight| (log-std left out) and the Gaussian's log-std. Paired against PPO: the share of seeds on "
-             "which the run's late share below is lower than PPO's on the same seed, ties counting half [95% CI]: "
-             "0.5 holds as PPO does, below 0.5 holds worse.", "",
-             "| run | share of late iterations below | late mean training return | largest |weight| | log-std | "
-             "paired against PPO |", "|---|---|---|---|---|---|"]
+             f"Per seed, over the PPO iterations after its own first training return of {solved:g} (the task's "
+             f"maximum): the seeds that fell below {below:g} again, the share of those iterations below it, the "
+             "longest run of them in a row and the lowest return; from the final actor, the largest |weight| "
+             "(log-std left out) and the Gaussian's log-std. Paired against PPO: the share of seeds on which the "
+             "run's share below is lower than PPO's on the same seed, ties counting half [95% CI]: 0.5 holds as "
+             "PPO does, below 0.5 holds worse. A seed that never solved has no number (the count says how many did).",
+             "", "| run | seeds that solved | of them, fell again | share of later iterations below | longest dip "
+             "(iterations) | lowest return after solving | largest |weight| | log-std | paired against PPO |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, num in numbers.items():
-        p = None if name == "ppo" else stats.paired_improvement(-num["late_share_below"], -ppo["late_share_below"],
-                                                                 reps=reps)
+        p = None if name == "ppo" else stats.paired_improvement(-num["share_below"], -ppo["share_below"], reps=reps)
         paired = "" if p is None else f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]"
-        lines.append(f"| {name} | {ci(num['late_share_below'])} | {ci(num['late_mean_return'], 0)} | "
+        solved_seeds = np.isfinite(num["fell"])
+        lines.append(f"| {name} | {int(solved_seeds.sum())} | {int(np.nansum(num['fell']))} | "
+                     f"{ci(num['share_below'])} | {int(np.nanmax(num['longest_dip'])) if solved_seeds.any() else 'n/a'} "
+                     f"(most) | {np.nanmin(num['lowest']) if solved_seeds.any() else float('nan'):.0f} (lowest) | "
                      f"{ci(num['largest_weight'], 1)} | {ci(num['log_std'])} | {paired} |")
-    lines += ["", "Per seed, the share of late iterations below:", "",
-              "| run | " + " | ".join(str(s) for s in range(seeds)) + " |", "|---|" + "---|" * seeds]
+    lines += ["", "Per seed, the share of the iterations after its first solve that were below:", "",
+              "| run | " + " | ".join(str(seed) for seed in range(seeds)) + " |", "|---|" + "---|" * seeds]
     for name, num in numbers.items():
-        lines.append(f"| {name} | " + " | ".join(f"{x:.2f}" for x in num["late_share_below"]) + " |")
+        lines.append(f"| {name} | " + " | ".join(f"{x:.2f}" for x in num["share_below"]) + " |")
     md = "\n".join(lines) + "\n"
     stem.with_suffix(".md").write_text(md)
     fig, ax = plt.subplots(figsize=(8, 4.2), dpi=80)
@@ -172,7 +181,7 @@ def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, below: f
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(stem.with_suffix(".png"))
+    fig.savefig(stem.with_suffix(".png"), metadata=png_metadata(s))
     plt.close(fig)
     print(md)
 
