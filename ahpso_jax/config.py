@@ -177,10 +177,8 @@ class SwarmConfig:
 class DDPGConfig:
     """The DDPG baseline; an iteration spans the same env steps as a PPO iteration."""
 
-    # 16 envs x 4 updates per vector step: one update per 4 transitions. Updates are DDPG's
-    # whole cost on CPU (compute-bound small matmuls), so this, a batch of 64 and a faster
-    # target (tau 0.02, lr 3e-3) were chosen on the pendulum, on seeds 0-2, over one update
-    # per transition at batch 128 (that sweep is not in the repo; docs/results.md compares DDPG).
+    # 16 envs x 4 updates per vector step: one update per 4 transitions, a batch of 64 and a
+    # fast target (tau 0.02, lr 3e-3): updates are DDPG's whole cost on CPU (docs/results.md).
     num_envs: int = 16
     updates_per_step: int = 4  # gradient updates per vector step of num_envs envs
     batch_size: int = 64

@@ -104,13 +104,11 @@ def make_env(cfg, **env_options) -> envs.Env:
 def map_seeds(f: Callable, xs):
     """`jax.lax.map(f, xs)` over the leading (seed) axis, compiled the same way for any count.
 
-    Two things made one seed's numbers differ from the same seed's among others (inverted
-    pendulum PPO, last bits of the losses from iteration 3): a loop whose trip count XLA knows
-    to be one is removed and its body compiled into its surroundings, and slicing an axis of
-    size one is a free reshape where a longer axis needs a real slice, so XLA's fusions, and
-    with them the generated float code, differ. So the loop's count is hidden behind an
-    optimization barrier and an axis of one is padded to two (one seed's state copied once
-    more a segment; the pad is never computed on).
+    A loop whose trip count XLA knows to be one is removed and its body compiled into its
+    surroundings, and slicing an axis of size one is a free reshape where a longer axis needs a
+    real slice; either changes XLA's fusions and with them the float code. So the loop's count
+    is hidden behind an optimization barrier and an axis of one is padded to two (one seed's
+    state copied once more a segment; the pad is never computed on).
     """
     n = jax.tree.leaves(xs)[0].shape[0]
     if n == 1:
@@ -361,9 +359,8 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
 def compiler_options() -> dict:
     """XLA options for our one program.
 
-    On CPU, LLVM optimisation level 1 instead of the default 2 cut compile time
-    by about a third on this project's programs with no measurable change in
-    run time (experiments/bench_ppo.py).
+    On CPU, LLVM optimisation level 1 instead of the default 2: a shorter compile at the
+    same run time (docs/performance.md).
     """
     return {"xla_backend_optimization_level": 1} if jax.default_backend() == "cpu" else {}
 

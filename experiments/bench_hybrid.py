@@ -15,7 +15,7 @@ iterations, 1 episode per fitness evaluation, episodes of up to 500 steps):
     `evaluation.chunk_steps_for`: 10 steps on MJX; on gymnax cartpole one
     chunk of 500, where shorter ones did not pay: see the chunk sweep),
   - `+ critic update`, `+ verified` (10 fresh episodes each for gbest and
-    the PPO actor) and `both`: what issue 11's additions cost;
+    the PPO actor) and `both`: what verified acceptance and the critic's episodes cost;
 - the phase's real env steps (each episode up to its end) and simulated ones;
 - the fresh / solved time ratio;
 - the same phases for 8 seeds at once, seeds vmapped and sharded over the
