@@ -109,6 +109,7 @@ def reference(work):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
+@pytest.mark.slow
 def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
     run = work / f"killed-{algo}"
     reference(algo)  # first, alone: the killed run and its resume then find its programs in the compilation cache
@@ -143,6 +144,7 @@ def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
     assert steps == sorted(set(steps))  # the purge hides what was logged after the checkpoint
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_after_a_chunk_and_a_corrupt_checkpoint_falls_back(work, reference):
     run = work / "interrupted"
     reference.start("ppo")
@@ -182,6 +184,7 @@ def test_ctrl_c_stops_after_a_chunk_and_a_corrupt_checkpoint_falls_back(work, re
     assert_same_result(run, reference("ppo"))
 
 
+@pytest.mark.slow
 def test_nan_stops_the_run_naming_the_iteration(work):
     result = run_cli(["algo=ppo", "env=cartpole", "total_timesteps=20480", "checkpoint_every=5", "ppo.lr=1e30",
                       "ppo.anneal_lr=false", "run_dir=nan", *COMMON], cwd=work, timeout=TIMEOUT)
@@ -192,6 +195,7 @@ def test_nan_stops_the_run_naming_the_iteration(work):
     assert not (work / "nan" / "summary.json").exists()
 
 
+@pytest.mark.slow
 def test_divergence_without_a_nan_is_warned_once(work, capsys):
     """ppo.lr=1e6 never produces a NaN: its value loss sits near 1e14 while the returns are ~10."""
     from ahpso_jax.train import main

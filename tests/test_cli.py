@@ -12,6 +12,7 @@ TINY = ["algo=ppo", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "
         "num_seeds=2"]
 
 
+@pytest.mark.slow
 def test_tiny_run_writes_every_file(cli, tmp_path):
     result = cli(*TINY, "run_dir=out")
     assert result.returncode == 0, result.stderr
@@ -158,6 +159,7 @@ def test_purejaxrl_preset_is_its_network_loss_and_budget():
         config.load(["preset=nope"])
 
 
+@pytest.mark.slow
 def test_parallel_launches_get_their_own_run_dirs(tmp_path):
     """Two runs started together: default names differ; two runs given the same run_dir never share it: the
     second is refused in one line if the first had claimed it by then, or goes to `<run_dir>-2` with a warning."""
@@ -191,6 +193,7 @@ def test_parallel_launches_get_their_own_run_dirs(tmp_path):
         assert not (tmp_path / "same-2").exists()
 
 
+@pytest.mark.slow
 def test_a_gymnax_run_is_named_flat_and_renders_without_a_pose(tmp_path, monkeypatch):
     """env=gymnax/<id> through the CLI (in process): the default run directory has no '/' from the
     env name, and `render` draws the observation and action over the episode (no pose to draw)."""

@@ -3,11 +3,13 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ahpso_jax import config, training
 from ahpso_jax.algos import ddpg
 
 
+@pytest.mark.slow
 def test_buffer_insertion_wraps_and_sampling_sees_only_filled_slots():
     buf = ddpg.buffer_init(5, obs_size=2, action_size=1)
     add = lambda buf, start, n: ddpg.buffer_add(
@@ -45,6 +47,7 @@ TINY = ["algo=ddpg", "env=inverted_pendulum", "total_timesteps=1024", "ppo.num_e
         "ddpg.warmup_steps=256", "ddpg.batch_size=32", "eval_episodes=2", "max_episode_steps=50"]
 
 
+@pytest.mark.slow
 def test_same_seed_same_metrics():
     cfg = config.load(TINY + ["num_seeds=2", "env=cartpole"])  # cartpole: compiles in a fifth of the pendulum's time
     trainer = training.make_train(cfg)
@@ -86,6 +89,7 @@ def _marked_env():
     return Env("marked", 2, 1, None, -1.0, 1.0, 3, core_reset, core_step)
 
 
+@pytest.mark.slow
 def test_buffer_rows_hold_the_step_before_reset_and_terminated_not_done():
     """Fails if the update were fed the reset observation instead of final_obs, or done instead of
     terminated, or if a row's obs, action, reward and next obs came from different steps."""
@@ -113,6 +117,7 @@ def test_output_layer_starts_symmetric():
     assert np.abs(w).max() <= 3e-3 and (w < 0).mean() > 0.3 and (w > 0).mean() > 0.3
 
 
+@pytest.mark.slow
 def test_discrete_ddpg_trains_and_its_policy_loads(trained, tmp_path):
     summary = trained("algo=ddpg", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32",
                       "ddpg.warmup_steps=512", "eval_episodes=2", "ddpg.random_action_prob=0.1")

@@ -50,6 +50,7 @@ def _rows(path):
     return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(open(path))]
 
 
+@pytest.mark.slow
 def test_two_processes_killed_and_resumed_equal_one_process(cli, tmp_path):
     result = cli(*RUN, "run_dir=one")
     assert result.returncode == 0, result.stderr

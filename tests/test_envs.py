@@ -17,6 +17,7 @@ def test_unknown_env_names_the_valid_ones():
 
 
 @pytest.mark.parametrize("name", envs.ENV_NAMES)
+@pytest.mark.slow
 def test_reset_step_vmap_and_time_limit(name):
     env = envs.make(name, max_episode_steps=7)
     n = 3
@@ -41,6 +42,7 @@ def test_reset_step_vmap_and_time_limit(name):
 
 
 @pytest.mark.parametrize("name", envs.ENV_NAMES)
+@pytest.mark.slow
 def test_termination_is_not_truncation(name):
     env = envs.make(name)
     state = env.reset(jax.random.PRNGKey(0))
@@ -96,6 +98,7 @@ def test_cartpole_mjx_matches_gymnax_dynamics(scales):
 
 
 @pytest.mark.filterwarnings("error::DeprecationWarning")  # Brax's own must not reach the user
+@pytest.mark.slow
 def test_inverted_pendulum_matches_brax_model_step_for_step():
     """Our MJCF (1 solver iteration, contacts off) against Brax's `inverted_pendulum`
     (mjx backend, its default solver) within episodes, i.e. until |angle| > 0.2:
@@ -201,6 +204,7 @@ def _echo_env(num_actions):
                     core_step=lambda core, action: (core, jnp.reshape(action, (1,)).astype(jnp.float32), 0.0, False))
 
 
+@pytest.mark.slow
 def test_action_noise():
     """Continuous: Gaussian, std = action_noise x half the range, clipped to the bounds.
     Discrete: with probability action_noise the action is uniformly random."""
@@ -346,6 +350,7 @@ def _docs_example() -> str:
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_the_docs_own_environment_example_learns_and_registers(tmp_path, capsys):
     """docs/extending.md's hand-written env, run as written: PPO brings the point to 0 (a random
     policy scores about -25; the best about -1), and env=point then works for the CLI."""
@@ -383,6 +388,7 @@ def test_brax_names_and_backends_are_checked_in_one_line():
 
 @pytest.mark.timeout(300)
 @pytest.mark.filterwarnings("error::DeprecationWarning")  # Brax's own must not reach the user
+@pytest.mark.slow
 def test_ppo_trains_through_the_brax_adapter_and_its_reset_pool():
     """PPO on a Brax env as one program, its state a Brax `State` drawn from the reset pool: each
     env's episodes end every 4 steps (the time limit), so each restarts several times a rollout
@@ -404,6 +410,7 @@ def test_ppo_trains_through_the_brax_adapter_and_its_reset_pool():
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
+@pytest.mark.slow
 def test_every_algorithm_trains_on_a_users_own_env(algo):
     """A hand-written `core.Env` (a point on a line, episodes ending every few steps), with the
     pooled-reset rollout: every algorithm trains on it as one program."""

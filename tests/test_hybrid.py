@@ -26,9 +26,13 @@ def run(overrides, keys=None):
 
 
 def make_phase(overrides):
-    """(cfg, env, init, phase) for the TINY config with `overrides`."""
+    """(cfg, env, init, phase) for the TINY config with `overrides`, on the task with no declared
+    maximum return: its phases run whole (at TINY's time limit the exact stop at the maximum,
+    tested on its own, would end most of them at the start evaluation)."""
+    import dataclasses
+
     cfg = config.load(TINY + ["algo=ahpso_ppo"] + overrides)
-    env = training.make_env(cfg)
+    env = dataclasses.replace(training.make_env(cfg), max_step_reward=None)
     init, _, phase = hybrid.make_hybrid(env, cfg, 10)
     return cfg, env, init, phase
 
@@ -45,6 +49,7 @@ def phase_keys(key):
 LR = 1e-3  # the critic's learning rate handed to `phase` in these tests
 
 
+@pytest.mark.slow
 def test_swarm_off_is_bit_identical_to_ppo():
     _, (ppo_state, ppo_metrics, ppo_final) = run(["algo=ppo", "seed=1"])
     _, (h_state, h_metrics, h_final) = run(["algo=ahpso_ppo", "swarm.iterations=0", "seed=1"])
@@ -55,6 +60,7 @@ def test_swarm_off_is_bit_identical_to_ppo():
     assert (h_metrics["env_steps_swarm_phase"] == 0).all()
 
 
+@pytest.mark.slow
 def test_swarm_on_changes_the_run_and_is_traced_once_with_seeds_vmapped():
     longer = ["max_episode_steps=200"]  # so that the first phase has room to improve
     _, (_, ppo_metrics, _) = run(["algo=ppo", "seed=1", "num_seeds=2"] + longer)
@@ -100,6 +106,7 @@ def fixed_length_returns(env, actor, params, key, num_episodes, deterministic):
 
 @pytest.mark.parametrize("env_name, deterministic, limit, chunks", [
     ("cartpole", True, 10, (3, 7, 60)), ("cartpole", False, 20, (3, 7, 60)), ("inverted_pendulum", False, 7, (3,))])
+@pytest.mark.slow
 def test_early_stopping_evaluation_equals_the_fixed_length_one(env_name, deterministic, limit, chunks):
     """Stopping once every episode has ended changes no return, for any chunk size (7 does not
     divide the limits); `lengths` count each episode up to its end; `simulated_steps` whole chunks;
@@ -127,6 +134,7 @@ def test_early_stopping_evaluation_equals_the_fixed_length_one(env_name, determi
         assert (ev.episodes.done * ev.episodes.valid).sum() == 6  # each episode ends once, at its last valid step
 
 
+@pytest.mark.slow
 def test_after_a_phase_the_actor_is_gbest_and_no_worse_than_particle_0():
     cfg, env, init, phase = make_phase(["swarm.critic_update=false"])
     state = init(jax.random.PRNGKey(0))
@@ -147,6 +155,7 @@ def test_after_a_phase_the_actor_is_gbest_and_no_worse_than_particle_0():
 
 
 @pytest.mark.parametrize("critic_update", [False, True])
+@pytest.mark.slow
 def test_a_phase_changes_the_actor_and_with_the_update_the_critic_only(critic_update):
     """Optimiser state, env states and PPO's key after a cycle are those of the same cycle without the
     swarm; so is the critic, bit for bit, when `swarm.critic_update=false`."""
@@ -198,6 +207,7 @@ def hand_critic_update(critic, params, episodes, gamma, epochs, lr, max_norm):
 
 
 @pytest.mark.parametrize("accept", ["always", "verified"])
+@pytest.mark.slow
 def test_the_critic_update_is_the_hand_computed_one_on_fresh_episodes_of_the_adopted_actor(accept):
     """The critic learns from `swarm.critic_episodes` fresh episodes of the actor the phase adopts,
     played with its sampling policy (replayed here from the phase's critic key), at the learning rate
@@ -234,6 +244,7 @@ def test_the_critic_update_is_the_hand_computed_one_on_fresh_episodes_of_the_ado
         assert int(result.metrics["env_steps_swarm_phase"]) == search_steps + int(ev.lengths.sum())
 
 
+@pytest.mark.slow
 def test_the_critic_learns_at_ppos_learning_rate_of_the_moment():
     """In a run, the phase's critic steps take PPO's annealed learning rate at the end of the cycle
     (here: a critic learning rate of 0 at the last cycle leaves the critic as PPO left it)."""
@@ -275,6 +286,7 @@ def test_critic_targets_bootstrap_on_truncation_only():
     np.testing.assert_allclose(float(loss_before), expected, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_verified_acceptance_adopts_gbest_only_if_better_on_fresh_episodes():
     cfg, env, init, phase = make_phase(["swarm.accept=verified", "swarm.accept_episodes=4",
                                         "swarm.critic_update=false"])
@@ -299,6 +311,7 @@ def test_verified_acceptance_adopts_gbest_only_if_better_on_fresh_episodes():
     assert outcomes == {True, False}, outcomes  # both branches were exercised
 
 
+@pytest.mark.slow
 def test_plain_pso_method_runs_under_the_same_schedule():
     cfg, env, init, phase = make_phase(["swarm.method=pso"])
     assert isinstance(hybrid.swarm_config(cfg.swarm), hybrid.swarm.PSOConfig)
@@ -311,6 +324,7 @@ def test_plain_pso_method_runs_under_the_same_schedule():
     assert not np.array_equal(result.swarm.positions, other.swarm.positions)
 
 
+@pytest.mark.slow
 def test_env_step_accounting(trained, tmp_path):
     """Real swarm steps: each episode up to its end (<= the masked bound); simulated: whole chunks."""
     summary = trained(*TINY, "algo=ahpso_ppo", "swarm.episodes=2", "num_seeds=2")
@@ -336,6 +350,7 @@ def test_env_step_accounting(trained, tmp_path):
 
 
 @pytest.mark.parametrize("rule", ["stop_at_return", "patience"])
+@pytest.mark.slow
 def test_a_stopped_phase_is_the_full_phase_cut_short(rule):
     """`swarm.stop_at_return` / `swarm.patience`: once the rule fires the phase's remaining iterations
     are skipped: the evaluations before are the full phase's, bit for bit, the ones after play no
@@ -366,6 +381,7 @@ def test_a_stopped_phase_is_the_full_phase_cut_short(rule):
 
 
 @pytest.mark.parametrize("env_name,seeds", [("cartpole", 2), ("inverted_pendulum", 1)])
+@pytest.mark.slow
 def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps(env_name, seeds):
     """A phase stops once gbest scores the task's maximum return (`Env.max_return`): the whole run's
     metrics are the full phases' bit for bit (the same task with no declared maximum), but the
@@ -392,6 +408,7 @@ def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps(env_
     assert stopped["env_steps_swarm_phase"].sum() < full["env_steps_swarm_phase"].sum()  # some phase stopped
 
 
+@pytest.mark.slow
 def test_skip_above_runs_no_phase_while_ppos_return_is_above_it():
     """`swarm.skip_above`: a cycle whose mean training return is at or above it runs no phase (the
     actor, the critic and the steps as with the swarm off, the phase's metrics NaN); below it, the
@@ -427,6 +444,7 @@ def test_the_swarms_random_streams_differ_between_seeds_and_from_ppos():
     assert not np.allclose(first[0][1:], first[1][1:])
 
 
+@pytest.mark.slow
 def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_seen_by_it():
     """The swarm moves the weights only: the Gaussian's log-std and `ppo.normalize_obs`'s statistics
     stay PPO's, and its fitness episodes normalise the observations with the PPO actor's statistics
@@ -452,6 +470,7 @@ def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_see
     assert float(unnormalised.returns.mean()) != own  # the statistics matter on these start states
 
 
+@pytest.mark.slow
 def test_reuse_hands_the_adopted_actors_fresh_episodes_to_the_next_iteration():
     """`swarm.reuse=ppo_batch`: with nothing to reuse yet, the first cycle is the plain hybrid's bit
     for bit; its phase's fresh episodes of the adopted actor (replayed here from the phase's critic
@@ -487,6 +506,7 @@ def test_reuse_hands_the_adopted_actors_fresh_episodes_to_the_next_iteration():
     np.testing.assert_array_equal(plain_m2["episodes"][0], reuse_m2["episodes"][0])
 
 
+@pytest.mark.slow
 def test_the_weighted_ppo_loss_is_the_loss_of_the_samples_with_weight_one():
     """A padded batch (`ppo.loss` with weights): every mean, the advantage normalisation included,
     is over the weighted samples, and the padding's values do not matter."""

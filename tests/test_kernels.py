@@ -18,6 +18,7 @@ def _plain(actor):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow
 def test_forward_mode_autodiff_through_the_networks(backend):
     """`jax.jvp` through the actor and critic, as for the plain dot (a custom VJP refused it)."""
     env = envs.make("inverted_pendulum")
@@ -35,6 +36,7 @@ def test_forward_mode_autodiff_through_the_networks(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow
 def test_one_policy_in_the_rollout_the_update_the_swarm_and_the_evaluation(backend):
     """The same params give the same actions in PPO's rollout (4 rows), its update (a 64-row
     minibatch), the swarm's per-particle actor and the final evaluation's batch, to float
@@ -76,6 +78,7 @@ def test_no_cpu_form_is_traced_for_another_backend():
     assert kernels.TRACED == {"dense_dot", "pairwise_dot", "packed_scan", "philox", "polynomial_tan"}
 
 
+@pytest.mark.slow
 def test_the_swarm_optimises_with_the_plain_random_numbers():
     """Built for a GPU, the swarm draws with `jax.random` and `jnp.tan`: it still minimises, and
     its draws are other numbers than Philox's."""

@@ -59,7 +59,8 @@ def test_ppo_solves_inverted_pendulum_and_its_policy_acts_in_env_units(trained, 
 @pytest.mark.slow
 def test_ahpso_ppo_solves_cartpole_within_the_ppo_iteration_budget(trained):
     summary, _ = train_case(trained, "ahpso_ppo_cartpole")
-    assert summary["env_steps_ppo_total"] <= 150_000  # the PPO test's budget (iterations round down to cycles)
+    # the PPO test's budget per seed (iterations round down to cycles)
+    assert summary["env_steps_ppo_total"] / summary["num_seeds"] <= 150_000
 
 
 @pytest.mark.slow

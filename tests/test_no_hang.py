@@ -33,6 +33,7 @@ BUDGET = {
 
 
 @pytest.mark.parametrize("algo", sorted(BUDGET))
+@pytest.mark.slow
 def test_no_hang_across_seeds_and_depths(algo, tmp_path):
     runs = [[f"algo={algo}", "env=cartpole", f"num_seeds={n}", f"network.actor_hidden={actor}",
              f"network.critic_hidden={actor}", f"ddpg.actor_hidden={actor}", "ppo.num_envs=16", "ppo.num_steps=32",

@@ -19,6 +19,7 @@ EXPECTED = {
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+@pytest.mark.slow
 def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("AHPSO_NOTEBOOK_BUDGET", "tiny")
     nb = nbformat.read(path, as_version=4)

@@ -78,6 +78,7 @@ def test_distributions_log_prob_and_entropy():
                                rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_pairwise_dot_actor_equals_the_matmul_actor_per_particle():
     """The swarm's evaluation actor (`pairwise_dot`) computes what the PPO actor computes, vmapped over weights."""
     import jax
@@ -94,6 +95,7 @@ def test_pairwise_dot_actor_equals_the_matmul_actor_per_particle():
             np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_dense_dot_gradients_equal_the_plain_dots():
     """`dense_dot`'s custom weight gradient (x^T copied out, then a plain matmul) and its input gradient
     are autodiff's of the plain dot: for rows, for [T, envs] batches, and vmapped over seeds; and so
@@ -154,6 +156,7 @@ def _loss_setup():
     return params, obs, action, old_logp, actor, critic
 
 
+@pytest.mark.slow
 def test_loss_as_a_whole_signs_and_advantage_normalisation():
     params, obs, action, old_logp, actor, critic = _loss_setup()
     values = critic.apply(params["critic"], obs)
@@ -177,6 +180,7 @@ def test_loss_as_a_whole_signs_and_advantage_normalisation():
     np.testing.assert_allclose(float(total4) - float(total), _P.vf_coef * 4.0, rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_shuffle_is_a_uniform_permutation():
     import jax
 
@@ -213,6 +217,7 @@ def test_running_observation_statistics_are_the_batches_mean_and_variance():
     np.testing.assert_allclose(networks.Critic((8,), normalize_obs=True).apply(params, obs), expect, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_normalize_obs_statistics_follow_the_rollouts_and_travel_with_the_policy(tmp_path):
     """A run with ppo.normalize_obs: the statistics count every rollout step, move away from the
     identity, are the same in the actor and the critic, and load_policy applies them."""

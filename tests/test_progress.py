@@ -3,6 +3,8 @@
 import io
 import time
 
+import pytest
+
 from ahpso_jax.run.progress import Progress
 
 
@@ -31,6 +33,7 @@ def test_watchdog_quiet_while_reports_come():
     assert not progress._watchdog.is_alive()  # end() stops the thread
 
 
+@pytest.mark.slow
 def test_a_run_reports_once_per_steps_per_report_within_the_bounds(monkeypatch):
     """A report costs a host callback (~0.5 ms here), so a short run makes fewer: one per
     STEPS_PER_REPORT env steps a row, at least MIN_PROGRESS_REPORTS, and always the last segment."""

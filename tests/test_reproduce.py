@@ -4,12 +4,15 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from conftest import ROOT
 
 sys.path.insert(0, str(ROOT / "experiments"))
 from provenance import read_csv  # noqa: E402
 
 
+@pytest.mark.slow
 def test_quick_fig5_writes_figure_table_and_per_seed_csvs(tmp_path):
     out = tmp_path / "fig5"
     # one ablation, the one with logic of its own (the others are config overrides, tested in test_hybrid)

@@ -51,6 +51,7 @@ def _assert_same(a, b, what):
 
 
 @pytest.mark.parametrize("algo, seed_counts", [("ppo", (3, 4)), ("ahpso_ppo", (4,)), ("ddpg", (4,))])
+@pytest.mark.slow
 def test_each_seed_of_a_batch_is_its_solo_run(algo, seed_counts):
     """3 seeds (one device: 3 do not split over 2) and 4 (two devices, 2 each) against each seed alone."""
     solo = _solo_runs(algo, 8)
@@ -73,6 +74,7 @@ print(json.dumps([len(jax.devices()), [[r[0]["policy_loss"].tolist(), r[2].tolis
 
 
 @pytest.mark.parametrize("devices", [1, 4])
+@pytest.mark.slow
 def test_eight_seeds_on_one_or_four_devices_are_their_solo_runs(devices):
     solo = _solo_runs("ppo", 8)
     env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}

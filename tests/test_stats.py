@@ -1,6 +1,7 @@
 """IQM and its bootstrap CI (rliable)."""
 
 import numpy as np
+import pytest
 
 from ahpso_jax import stats
 
@@ -12,6 +13,7 @@ def test_iqm_is_the_mean_of_the_middle_half():
     np.testing.assert_array_equal(stats.iqm(curves), [3.5, 7.0])
 
 
+@pytest.mark.slow
 def test_ci_brackets_the_iqm_and_is_reproducible():
     rng = np.random.default_rng(0)
     scores = rng.normal(100, 10, size=16)
@@ -40,6 +42,7 @@ def test_probability_of_improvement():
     assert same[0] == 0.5 and same[1] <= 0.5 <= same[2]
 
 
+@pytest.mark.slow
 def test_mean_ci_covers_the_true_mean_about_95_percent_of_the_time():
     """Coverage on a known distribution: 16 seeds from N(0, 1), 200 experiments."""
     rng = np.random.default_rng(1)

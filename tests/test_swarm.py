@@ -49,6 +49,7 @@ def test_rank_weights_eq_11_12():
 
 
 @pytest.mark.parametrize("cfg", [ahpso.AHPSOConfig(iterations=60, **BOUNDED), pso.PSOConfig(iterations=60, **BOUNDED)])
+@pytest.mark.slow
 def test_pbest_never_worse_and_gbest_is_best_pbest(cfg):
     algo = ahpso if isinstance(cfg, ahpso.AHPSOConfig) else pso
     state = algo.init(jax.random.PRNGKey(0), jnp.full((6,), 3.0), cfg)
@@ -84,6 +85,7 @@ def test_mutation_fires_exactly_when_stagnation_reaches_k():
 
 
 @pytest.mark.parametrize("make", [ahpso.AHPSOConfig, pso.PSOConfig])
+@pytest.mark.slow
 def test_every_move_is_evaluated_the_last_one_included(make):
     """Algorithm 1's order: the start is evaluated, then each of the T moves, so the last move (w_min,
     c1_min, c2_max for AHPSO) is told too: T + 1 evaluations, and the final positions' fitness is known."""
@@ -104,6 +106,7 @@ def test_every_move_is_evaluated_the_last_one_included(make):
     np.testing.assert_allclose(float(final.gbest_fitness), best, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_mutation_adds_sigma_cauchy_to_positions():
     """The same draws with and without the mutation differ by exactly sigma * Cauchy noise, and the noise is Cauchy."""
     cfg = ahpso.AHPSOConfig(num_particles=5, stagnation_limit=1, sigma=0.1)
@@ -138,6 +141,7 @@ def test_particle_0_is_x0_and_the_others_spread_by_init_scale():
     assert (np.asarray(state.velocities) == 0).all()
 
 
+@pytest.mark.slow
 def test_draw_picks_a_peer_other_than_self_and_partners_from_the_right_groups():
     cfg = ahpso.AHPSOConfig(num_particles=20)
     n_gp = ahpso.group_sizes(20)[0]
@@ -192,6 +196,7 @@ def test_walls_do_not_trap_particles(make):
     assert float(final.gbest_fitness) < (1e-3 if make is pso.PSOConfig else 5e3)  # the start: ~6.7e4
 
 
+@pytest.mark.slow
 def test_ahpso_as_written_diverges_unbounded_and_toward_better_does_not():
     """docs/ahpso.md, "Divergence": eq 15 pushes the better GP particle away from its peer with no
     random factor, and Table 1's first w, c1, c2 are outside PSO's stability region, so an
@@ -212,6 +217,7 @@ def test_ahpso_as_written_diverges_unbounded_and_toward_better_does_not():
 
 
 @pytest.mark.parametrize("cfg", [ahpso.AHPSOConfig(iterations=30, **BOUNDED), pso.PSOConfig(iterations=30, **BOUNDED)])
+@pytest.mark.slow
 def test_vmapped_swarms_equal_swarms_run_one_by_one(cfg):
     x0 = {"w": jnp.full((3, 2), 2.5), "b": jnp.full((2,), 0.5)}
     fitness = lambda p: rastrigin(p["w"]) + sphere(p["b"])
@@ -287,6 +293,7 @@ def test_bp_draws_follow_the_rank_weights():
     np.testing.assert_allclose(freq, ahpso.rank_weights(4), atol=0.01)
 
 
+@pytest.mark.slow
 def test_pso_refines_the_10d_sphere_and_ahpso_as_written_stalls_where_stated():
     """From f = 40 (x0 = 2 in every dimension), bounded. Plain PSO refines to ~0. AHPSO, as the
     paper writes it, keeps a spread around its best particles (eq 15 pushes the best away from

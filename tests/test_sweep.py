@@ -64,11 +64,14 @@ SMALL = ["env=cartpole", "total_timesteps=2048", "ppo.num_envs=4", "ppo.num_step
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
+@pytest.mark.slow
 def test_every_sweepable_key_changes_the_run(algo):
     """Rows that each change one sweepable key from the base config, vmapped as a sweep's rows are
     (the values traced, read through `sweep.view`): every row's learner after two segments (and, for
     AHPSO-PPO, its swarm after one phase) differs from the base row's. A key the algorithm reads
     from `cfg` instead of the view, or never reads, leaves its row equal to the base."""
+    import dataclasses
+
     from jax.flatten_util import ravel_pytree
     import jax.numpy as jnp
     import numpy as np
@@ -81,7 +84,9 @@ def test_every_sweepable_key_changes_the_run(algo):
     rows = [{}] + [{k: CHANGED[k]} for k in keys]
     values = {k: jnp.asarray([r.get(k, OmegaConf.select(cfg, k)) for r in rows],
                              jnp.int32 if isinstance(CHANGED[k], int) else jnp.float32) for k in keys}
-    env = training.make_env(cfg)
+    # full phases: at this short time limit the stop at the task's maximum would end each phase at
+    # its start evaluation, where no swarm key has acted yet
+    env = dataclasses.replace(training.make_env(cfg), max_step_reward=None)
     n_iterations = training.sizes(cfg)[0]
 
     def run(values):
@@ -116,6 +121,7 @@ def _same_rows(swept_rows, plain_rows, key):
         assert a == b
 
 
+@pytest.mark.slow
 def test_a_swept_row_is_the_plain_run_with_that_value(cli, tmp_path):
     """3 learning rates x 2 seeds in one program (traced once), against seed 1 at lr 1e-3 alone."""
     result = cli("algo=ppo", *TINY_PPO, "num_seeds=2", "sweep.ppo.lr=[1e-4,1e-3,3e-3]", "run_dir=swept")
@@ -145,6 +151,7 @@ def test_a_swept_row_is_the_plain_run_with_that_value(cli, tmp_path):
     _same_rows(mine, _rows(tmp_path / "plain" / "metrics.csv"), ("ppo.lr",))
 
 
+@pytest.mark.slow
 def test_a_swept_grid_point_of_the_hybrid_is_the_plain_run(cli, tmp_path):
     """A 2 x 2 grid over a float and an int swarm key, with a swarm phase per cycle."""
     tiny = [*TINY_PPO, "total_timesteps=3072", "swarm.interval=2", "swarm.iterations=3", "swarm.num_particles=4"]

@@ -22,6 +22,7 @@ def run_tiny(*overrides):
     return trainer, out, out2
 
 
+@pytest.mark.slow
 def test_same_seed_same_metrics_different_seed_different():
     _, (_, m_a, r_a), again = run_tiny("seed=3")
     _, (_, m_b, r_b), _ = run_tiny("seed=3")
@@ -33,6 +34,7 @@ def test_same_seed_same_metrics_different_seed_different():
     assert not np.allclose(m_a["policy_loss"], m_c["policy_loss"])
 
 
+@pytest.mark.slow
 def test_traced_once_and_four_seeds_are_one_program():
     trainer, (state, metrics, final), _ = run_tiny("num_seeds=4", "seed=0")
     assert len(trainer.traces) == 1
@@ -72,6 +74,7 @@ def test_the_chunk_program_traces_each_env_loop_once(overrides, loops):
     assert len(traced) == loops
 
 
+@pytest.mark.slow
 def test_cartpole_mjx_trains_as_one_program():
     """(The inverted pendulum's PPO program is the learning test's and the run-cut test's.)"""
     cfg = config.load(["algo=ppo", "env=cartpole_mjx", "total_timesteps=1024", "ppo.num_envs=8", "ppo.num_steps=16",
@@ -84,6 +87,7 @@ def test_cartpole_mjx_trains_as_one_program():
 
 
 @pytest.mark.parametrize("name, algo", [("gymnax/Acrobot-v1", "ahpso_ppo"), ("gymnax/Pendulum-v1", "ddpg")])
+@pytest.mark.slow
 def test_gymnax_envs_train_as_one_program(name, algo):
     """A Discrete and a Box action space (PPO on gymnax: test_learning.py's Acrobot)."""
     cfg = config.load([f"algo={algo}", f"env={name}", "total_timesteps=2048", "ppo.num_envs=8", "ppo.num_steps=16",
@@ -98,6 +102,7 @@ def test_gymnax_envs_train_as_one_program(name, algo):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo"])
+@pytest.mark.slow
 def test_eval_every_scores_the_actor_on_shared_fresh_episodes(algo):
     """`eval_every`: a deterministic evaluation every N PPO iterations and at the end (NaN between),
     from start states that depend on the PPO iteration alone (the same for every seed and
@@ -123,6 +128,7 @@ def test_eval_every_scores_the_actor_on_shared_fresh_episodes(algo):
     ["env=inverted_pendulum", "algo=ppo", "total_timesteps=22528"],  # 11 iterations: calls of 3 leave 2 over
     ["env=cartpole", "algo=ahpso_ppo", "total_timesteps=10240", "swarm.iterations=3", "swarm.num_particles=4"],
 ], ids=["pendulum-ppo", "cartpole-ahpso_ppo"])
+@pytest.mark.slow
 def test_a_seeds_numbers_do_not_depend_on_how_the_run_is_cut(tmp_path, overrides):
     """The CLI cuts a run into calls of the chunk program (by time, and at checkpoints). With
     `checkpoint_every` 0, 1 and the default, a seed's metrics, final returns and params are
