@@ -64,6 +64,7 @@ host_devices.split_cpu()
 import numpy as np  # noqa: E402
 
 from ahpso_jax import config, evaluate_run, stats  # noqa: E402
+from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
 from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
 from ahpso_jax.train import run  # noqa: E402
 from ahpso_jax.training import make_env  # noqa: E402
@@ -98,10 +99,15 @@ QUICK = ["total_timesteps=8192", "max_episode_steps=50", "eval_episodes=2", "swa
          "swarm.iterations=2", "ddpg.warmup_steps=512"]
 
 
-def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path) -> tuple[dict, dict]:
-    """Train one run for all seeds; returns (summary, curves [iterations, seeds])."""
+def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path,
+          reuse: bool = False) -> tuple[dict, dict]:
+    """Train one run for all seeds; returns (summary, curves [iterations, seeds]). With `reuse`, a
+    complete run already in `run_dir` of the same config is read instead (an interrupted study goes on)."""
+    cfg = run_config(env, overrides, seeds, extra)
+    if reuse and run_dir_lib.is_complete(run_dir) and run_dir_lib.load_config(run_dir) == cfg:
+        return json.loads((run_dir / "summary.json").read_text()), read_curves(run_dir)
     shutil.rmtree(run_dir, ignore_errors=True)
-    summary = run(run_config(env, overrides, seeds, extra), run_dir)
+    summary = run(cfg, run_dir)
     return summary, read_curves(run_dir)
 
 
@@ -399,6 +405,8 @@ def main(argv=None):
                     help=f"comma-separated, of: {', '.join(ABLATIONS)} (default all; '' for none)")
     ap.add_argument("--quick", action="store_true", help="tiny budgets and 2 seeds (the tests)")
     ap.add_argument("--out", type=Path, help="output folder (default experiments/results/<figure>_<env>)")
+    ap.add_argument("--reuse", action="store_true",
+                    help="read the complete runs an interrupted study left in <out>/runs instead of training them again")
     args = ap.parse_args(argv)
     ablations = [a for a in args.ablations.split(",") if a]
     unknown = [a for a in ablations if a not in ABLATIONS]
@@ -415,7 +423,8 @@ def main(argv=None):
     for name, overrides in runs.items():
         if name == SAME_STEPS:
             overrides = overrides + [same_steps_budget(summaries["ahpso_ppo"], extra + overrides, env)]
-        summaries[name], curves[name] = train(env, overrides, seeds, extra, out / "runs" / name.replace(":", "-"))
+        summaries[name], curves[name] = train(env, overrides, seeds, extra, out / "runs" / name.replace(":", "-"),
+                                              args.reuse)
         print(name, f"final return mean {summaries[name]['final_return_mean']:.1f}, "
               f"train {summaries[name]['train_time_s']:.1f} s", flush=True)
     reps = 200 if args.quick else stats.REPS

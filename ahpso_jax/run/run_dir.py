@@ -141,6 +141,12 @@ def mark_complete(run_dir: Path) -> None:
     (Path(run_dir) / MARKER).unlink()
 
 
+def is_complete(run_dir: Path) -> bool:
+    """`run_dir` holds a complete run: its params and summary written, no INCOMPLETE marker."""
+    run_dir = Path(run_dir)
+    return not (run_dir / MARKER).exists() and (run_dir / PARAMS_FILE).is_file() and (run_dir / "summary.json").is_file()
+
+
 def require_complete(run_dir: Path) -> None:
     """ValueError (one line) unless `run_dir` holds a complete run."""
     run_dir = Path(run_dir)
