@@ -1,0 +1,208 @@
+"""The docs say what the committed data shows.
+
+Each headline number of README.md's result section and of docs/results.md's main tables is
+recomputed here from the committed per-seed files under experiments/results/ (arithmetic only: no
+run, so it holds on any CPU), formatted as the doc writes it, and must appear in the doc word for
+word. Change a number in a doc, or a value in a results file, and the test fails. Every results
+file must also carry its stamp (`experiments/provenance.py`).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ahpso_jax import stats
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "experiments" / "results"
+sys.path.insert(0, str(ROOT / "experiments"))
+from provenance import read_csv  # noqa: E402
+
+
+def table(path: Path, key: str = "run") -> dict:
+    """{key value: {column: array over the file's rows of it}} of a stamped per-seed CSV."""
+    _, rows = read_csv(path)
+    out: dict = {}
+    for r in rows:
+        group = out.setdefault(r[key] if isinstance(key, str) else tuple(r[k] for k in key), {})
+        for column, value in r.items():
+            try:
+                group.setdefault(column, []).append(float(value) if value != "" else np.nan)
+            except ValueError:
+                pass
+    return {k: {c: np.array(v) for c, v in cols.items()} for k, cols in out.items()}
+
+
+def paired(x, y) -> str:
+    """`P [low, high]` as the docs write a paired share (stats.paired_improvement, its seed and reps)."""
+    point, low, high, _ = stats.paired_improvement(x, y)
+    return f"{point:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def ratio(x, y) -> str:
+    """The IQM of x over the IQM of y, rounded as the docs quote a cost ratio (the 75 of `~75x`)."""
+    return f"{stats.iqm(x) / stats.iqm(y):.0f}"
+
+
+def doc(name: str) -> str:
+    return " ".join((ROOT / name).read_text().split())  # line breaks as spaces: claims wrap
+
+
+@functools.cache
+def fig5():
+    return table(RESULTS / "fig5_cartpole" / "per_seed.csv")
+
+
+@functools.cache
+def fig6():
+    return table(RESULTS / "fig6_inverted_pendulum" / "per_seed.csv")
+
+
+@functools.cache
+def confirm():
+    return table(RESULTS / "swarm_study_confirm" / "per_seed.csv", key=("task", "variant"))
+
+
+@functools.cache
+def stability():
+    return table(RESULTS / "stability_inverted_pendulum.csv")
+
+
+@functools.cache
+def stability_curves() -> dict:
+    """{run: training return [iterations, seeds]}, forward-filled as the study reads them."""
+    from ahpso_jax.run.run_dir import forward_fill
+
+    _, rows = read_csv(RESULTS / "stability_inverted_pendulum_curves.csv.gz")
+    runs: dict = {}
+    for r in rows:
+        runs.setdefault(r["run"], {}).setdefault(int(r["seed"]), []).append(float(r["return_mean"] or "nan"))
+    return {k: forward_fill(np.array([v[s] for s in sorted(v)]).T) for k, v in runs.items()}
+
+
+def fell(run: str) -> str:
+    f = stability()[run]["fell"]
+    return f"{int(np.nansum(f))} of {int(np.isfinite(f).sum())}"
+
+
+def stability_row(run: str) -> str:
+    """A row of results.md's stability table, from the per-seed file."""
+    x, ppo = stability()[run], stability()["ppo"]
+    point, low, high = stats.iqm_ci(x["share_below"][np.isfinite(x["share_below"])])
+    versus = "" if run == "ppo" else paired(-x["share_below"], -ppo["share_below"])
+    return (f"{fell(run)} | {point:.2f} [{low:.2f}, {high:.2f}] | {np.nanmax(x['longest_dip']):.0f} | "
+            f"{np.nanmin(x['lowest']):.0f} | {versus} |")
+
+
+def late_falls(start: int = 60) -> str:
+    """From PPO iteration `start` on: seeds below 450, the hybrid's and PPO's, and P(the hybrid's share is lower)."""
+    c = stability_curves()
+    h, p = (c[k][start:] < 450 for k in ("ahpso_ppo", "ppo"))
+    return (f"From PPO iteration {start} on it falls on {h.any(axis=0).sum()} seeds against PPO's {p.any(axis=0).sum()} "
+            f"(paired P = {paired(-h.mean(axis=0), -p.mean(axis=0))}")
+
+
+def first_solves() -> str:
+    c = stability_curves()
+    h, p = (np.median(stats.first_sustained(c[k], 500, 1) + 1) for k in ("ahpso_ppo", "ppo"))
+    return f"first reaches 500 at iteration {h:g} (the median over seeds; PPO at {p:g})"
+
+
+# (id, doc, the text it must hold, recomputed). Fewer iterations / steps are better: negated.
+CLAIMS = [
+    ("fig5: fewer PPO iterations to stay at 475", "docs/results.md", lambda: (
+        f"fewer PPO iterations to stay at 475: "
+        f"{paired(-fig5()['ahpso_ppo']['iterations_stay20_475'], -fig5()['ppo']['iterations_stay20_475'])}")),
+    ("fig5: fewer PPO iterations to stay at 400", "docs/results.md", lambda: (
+        f"to stay at 400: "
+        f"{paired(-fig5()['ahpso_ppo']['iterations_stay20_400'], -fig5()['ppo']['iterations_stay20_400'])}")),
+    ("fig5: the evaluation return per PPO iteration", "docs/results.md", lambda: (
+        f"(P = {paired(fig5()['ahpso_ppo']['mean_eval_return'], fig5()['ppo']['mean_eval_return'])})")),
+    ("fig6: first touch of 450", "docs/results.md", lambda: (
+        f"first touches 450 sooner on most seeds (P = "
+        f"{paired(-fig6()['ahpso_ppo']['iterations_first_450'], -fig6()['ppo']['iterations_first_450'])})")),
+    ("the paper's claims: first touch of 450", "docs/results.md", lambda: (
+        f"touches 450 on the pendulum sooner (P = "
+        f"{paired(-fig6()['ahpso_ppo']['iterations_first_450'], -fig6()['ppo']['iterations_first_450'])})")),
+    ("the paper's claims: holding 450", "docs/results.md", lambda: (
+        f"on the pendulum PPO holds it sooner (P(AHPSO-PPO fewer) = "
+        f"{paired(-fig6()['ahpso_ppo']['iterations_stay20_450'], -fig6()['ppo']['iterations_stay20_450'])})")),
+    ("fig6: holding 450 for 20", "docs/results.md", lambda: (
+        f"stays there for 20: P = "
+        f"{paired(-fig6()['ahpso_ppo']['iterations_stay20_450'], -fig6()['ppo']['iterations_stay20_450'])}")),
+    ("README: the real-step cost to hold the threshold", "README.md", lambda: (
+        f"~{ratio(fig6()['ahpso_ppo']['env_steps_stay20_450'], fig6()['ppo']['env_steps_stay20_450'])}x PPO's "
+        f"steps to hold the threshold on the pendulum "
+        f"(~{ratio(fig5()['ahpso_ppo']['env_steps_stay20_475'], fig5()['ppo']['env_steps_stay20_475'])}x on cartpole")),
+    ("fig6: behind PPO given the same steps at 150k", "docs/results.md", lambda: (
+        f"(P = {paired(fig6()['ahpso_ppo']['return_at_150000'], fig6()['ppo:same_steps']['return_at_150000'])}: "
+        f"a training return of {stats.iqm(fig6()['ahpso_ppo']['return_at_150000']):.0f} against "
+        f"{stats.iqm(fig6()['ppo:same_steps']['return_at_150000']):.0f})")),
+    ("fig6: the hybrid's real steps per seed", "docs/results.md", lambda: (
+        f"from 6,002,080 to {np.mean(fig6()['ahpso_ppo']['env_steps_total']):,.0f}")),
+    ("confirm: Pendulum-v1's evaluation at B, lean", "docs/results.md", lambda: (
+        f"**{paired(confirm()['gymnax/Pendulum-v1', 'lean']['eval_at_B'], confirm()['gymnax/Pendulum-v1', 'ppo']['eval_at_B'])} +**")),
+    ("confirm: cartpole at B/4, the control", "docs/results.md", lambda: (
+        f"**{paired(confirm()['cartpole', 'reuse_no_search']['return_at_0.25B'], confirm()['cartpole', 'ppo']['return_at_0.25B'])} +**")),
+    ("README: the hybrid falls after solving", "README.md", lambda: (
+        f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]})")),
+    ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),
+    ("stability: the shipped hybrid", "docs/results.md", lambda: (
+        "| ahpso_ppo (shipped) | " + stability_row("ahpso_ppo").replace(fell("ahpso_ppo"), f"**{fell('ahpso_ppo')}**", 1))),
+    ("stability: no critic", "docs/results.md", lambda: "| ahpso_ppo:no_critic | " + stability_row("ahpso_ppo:no_critic")),
+    ("stability: verified", "docs/results.md", lambda: "| ahpso_ppo:verified | " + stability_row("ahpso_ppo:verified")),
+    ("stability: the falls are early", "docs/results.md", first_solves),
+    ("stability: from iteration 60 on", "docs/results.md", late_falls),
+]
+
+
+def test_verified_acceptance_changed_no_seeds_curve():
+    """results.md: under `verified` every seed's curve is the default's, bit for bit."""
+    c = stability_curves()
+    np.testing.assert_array_equal(c["ahpso_ppo:verified"], c["ahpso_ppo"])
+
+
+@pytest.mark.parametrize("name,path,expected", CLAIMS, ids=[c[0] for c in CLAIMS])
+def test_the_doc_says_what_the_committed_data_shows(name, path, expected):
+    text = expected()
+    assert " ".join(text.split()) in doc(path), f"{path} should say: {text}"
+
+
+STAMPED = ("commit", "command", "jax", "device", "date")
+
+
+def stamp_of(path: Path):
+    """A results file's stamp: the first line of a Markdown or CSV file, a key of a JSON file, the
+    text chunk of a PNG."""
+    if path.suffix == ".md":
+        first = path.read_text().splitlines()[0]
+        return first if first.startswith("> stamp: ") else None
+    if path.name.endswith((".csv", ".csv.gz")):
+        return read_csv(path)[0]
+    if path.suffix == ".json":
+        return json.loads(path.read_text()).get("stamp")
+    if path.suffix == ".png":
+        from PIL import Image
+
+        return Image.open(path).info.get("Description")
+    raise AssertionError(f"{path}: no stamp format for this kind of file")
+
+
+def results_files() -> list[Path]:
+    """Every file under experiments/results/ but a study's working `runs/` folder (removed when it ends)."""
+    return [p for p in sorted(RESULTS.rglob("*")) if p.is_file() and "runs" not in p.relative_to(RESULTS).parts]
+
+
+def test_every_results_file_carries_its_stamp():
+    unstamped = [str(p.relative_to(RESULTS)) for p in results_files() if not stamp_of(p)]
+    assert not unstamped, f"results files without a stamp: {unstamped}"
+    for p in results_files():
+        s = stamp_of(p)
+        if isinstance(s, dict):
+            assert all(s.get(k) for k in STAMPED), f"{p}: the stamp lacks one of {STAMPED}: {s}"
