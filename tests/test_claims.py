@@ -114,6 +114,20 @@ def first_solves() -> str:
     return f"first reaches 500 at iteration {h:g} (the median over seeds; PPO at {p:g})"
 
 
+NOMINAL = {"pole_mass_scale": 1.0, "pole_length_scale": 1.0, "obs_noise": 0.0, "action_noise": 0.0}
+
+
+def perturbed(figure: str, run: str) -> np.ndarray:
+    """Per seed, a run's mean return over every perturbed setting (as reproduce.write_robustness
+    averages them; NOMINAL is its unperturbed value of each knob)."""
+    _, rows = read_csv(RESULTS / figure / "robustness.csv")
+    by_seed: dict = {}
+    for r in rows:
+        if r["run"] == run and float(r["value"]) != NOMINAL[r["perturbation"]]:
+            by_seed.setdefault(int(r["seed"]), []).append(float(r["return_mean"]))
+    return np.array([np.mean(by_seed[s]) for s in sorted(by_seed)])
+
+
 # (id, doc, the text it must hold, recomputed). Fewer iterations / steps are better: negated.
 CLAIMS = [
     ("fig5: fewer PPO iterations to stay at 475", "docs/results.md", lambda: (
@@ -150,6 +164,12 @@ CLAIMS = [
         f"**{paired(confirm()['gymnax/Pendulum-v1', 'lean']['eval_at_B'], confirm()['gymnax/Pendulum-v1', 'ppo']['eval_at_B'])} +**")),
     ("confirm: cartpole at B/4, the control", "docs/results.md", lambda: (
         f"**{paired(confirm()['cartpole', 'reuse_no_search']['return_at_0.25B'], confirm()['cartpole', 'ppo']['return_at_0.25B'])} +**")),
+    ("robustness: the pendulum's row", "docs/results.md", lambda: (
+        "| pendulum | " + " | ".join(
+            f"{p:,.0f} [{lo:,.0f}, {hi:,.0f}]" for p, lo, hi in (stats.iqm_ci(perturbed("fig6_inverted_pendulum", run))
+                                                                  for run in ("ppo", "ahpso_ppo", "ddpg")))
+        + " | " + "{:.2f} [{:.2f}, {:.2f}]".format(*stats.probability_of_improvement(
+            perturbed("fig6_inverted_pendulum", "ahpso_ppo"), perturbed("fig6_inverted_pendulum", "ppo"))[:3]) + " |")),
     ("README: the hybrid falls after solving", "README.md", lambda: (
         f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]})")),
     ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),
