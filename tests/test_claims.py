@@ -128,28 +128,34 @@ def perturbed(figure: str, run: str) -> np.ndarray:
     return np.array([np.mean(by_seed[s]) for s in sorted(by_seed)])
 
 
-# (id, doc, the text it must hold, recomputed). Fewer iterations / steps are better: negated.
+def vs_ppo(data, column: str, fewer: bool = False) -> str:
+    """`paired` of AHPSO-PPO against PPO on one per-seed column of `data()`; `fewer`: lower is better."""
+    x, y = data()["ahpso_ppo"][column], data()["ppo"][column]
+    return paired(-x, -y) if fewer else paired(x, y)
+
+
+# (id, doc, the text it must hold, recomputed).
 CLAIMS = [
     ("fig5: fewer PPO iterations to stay at 475", "docs/results.md", lambda: (
         f"fewer PPO iterations to stay at 475: "
-        f"{paired(-fig5()['ahpso_ppo']['iterations_stay20_475'], -fig5()['ppo']['iterations_stay20_475'])}")),
+        f"{vs_ppo(fig5, 'iterations_stay20_475', fewer=True)}")),
     ("fig5: fewer PPO iterations to stay at 400", "docs/results.md", lambda: (
         f"to stay at 400: "
-        f"{paired(-fig5()['ahpso_ppo']['iterations_stay20_400'], -fig5()['ppo']['iterations_stay20_400'])}")),
+        f"{vs_ppo(fig5, 'iterations_stay20_400', fewer=True)}")),
     ("fig5: the evaluation return per PPO iteration", "docs/results.md", lambda: (
-        f"(P = {paired(fig5()['ahpso_ppo']['mean_eval_return'], fig5()['ppo']['mean_eval_return'])})")),
+        f"(P = {vs_ppo(fig5, 'mean_eval_return')})")),
     ("fig6: first touch of 450", "docs/results.md", lambda: (
         f"first touches 450 sooner on most seeds (P = "
-        f"{paired(-fig6()['ahpso_ppo']['iterations_first_450'], -fig6()['ppo']['iterations_first_450'])})")),
+        f"{vs_ppo(fig6, 'iterations_first_450', fewer=True)})")),
     ("the paper's claims: first touch of 450", "docs/results.md", lambda: (
         f"touches 450 on the pendulum sooner (P = "
-        f"{paired(-fig6()['ahpso_ppo']['iterations_first_450'], -fig6()['ppo']['iterations_first_450'])})")),
+        f"{vs_ppo(fig6, 'iterations_first_450', fewer=True)})")),
     ("the paper's claims: holding 450", "docs/results.md", lambda: (
         f"on the pendulum PPO holds it sooner (P(AHPSO-PPO fewer) = "
-        f"{paired(-fig6()['ahpso_ppo']['iterations_stay20_450'], -fig6()['ppo']['iterations_stay20_450'])})")),
+        f"{vs_ppo(fig6, 'iterations_stay20_450', fewer=True)})")),
     ("fig6: holding 450 for 20", "docs/results.md", lambda: (
         f"stays there for 20: P = "
-        f"{paired(-fig6()['ahpso_ppo']['iterations_stay20_450'], -fig6()['ppo']['iterations_stay20_450'])}")),
+        f"{vs_ppo(fig6, 'iterations_stay20_450', fewer=True)}")),
     ("README: the real-step cost to hold the threshold", "README.md", lambda: (
         f"~{ratio(fig6()['ahpso_ppo']['env_steps_stay20_450'], fig6()['ppo']['env_steps_stay20_450'])}x PPO's "
         f"steps to hold the threshold on the pendulum "
