@@ -179,6 +179,39 @@ def test_bounds_put_a_leaving_coordinate_on_the_wall_with_reversed_half_velocity
 
 
 @pytest.mark.parametrize("make", [pso.PSOConfig, ahpso.AHPSOConfig])
+def test_a_stopped_run_is_the_full_run_cut_short(make):
+    """`run`'s stop rule (the hybrid's phase uses it): the evaluations before it holds are the full
+    run's bit for bit; after it, nothing moves and nothing is evaluated (the evaluation's own info
+    rows are zeros) and the state is the one the rule stopped."""
+    cfg = make(num_particles=6, iterations=8, **BOUNDED)
+
+    def evaluate(_, positions):
+        return jax.vmap(rastrigin)(positions), {"evaluated": jnp.int32(1)}
+
+    go = jax.jit(lambda stop: swarm.run_population(evaluate, jnp.full((4,), 2.0), jax.random.PRNGKey(0), cfg, stop),
+                 static_argnums=0)
+    full_state, full = go(None)
+    stopped_state, stopped = go(lambda st: st.iteration >= 4)  # after the start and 3 moves
+    for name in swarm.state.HISTORY:
+        np.testing.assert_array_equal(stopped[name][:4], full[name][:4], err_msg=name)
+        np.testing.assert_array_equal(stopped[name][4:], np.repeat(stopped[name][3:4], 5, axis=0), err_msg=name)
+    np.testing.assert_array_equal(full["evaluated"], np.ones(9))
+    np.testing.assert_array_equal(stopped["evaluated"], [1, 1, 1, 1, 0, 0, 0, 0, 0])
+    assert int(stopped_state.iteration) == 4 and int(full_state.iteration) == 9
+    assert float(stopped_state.gbest_fitness) == float(full["gbest_fitness"][3])
+    assert not np.array_equal(stopped_state.positions, full_state.positions)
+
+
+def test_since_improved_counts_tells_without_a_gbest_improvement_through_the_mutation():
+    """`since_improved` (the hybrid's `swarm.patience`) counts as the stagnation counter does, but the
+    mutation does not reset it."""
+    cfg = ahpso.AHPSOConfig(iterations=12, stagnation_limit=3)
+    final, history = swarm.run_population(lambda _, x: jnp.ones(x.shape[0]), jnp.zeros(3), jax.random.PRNGKey(0), cfg)
+    assert history["mutated"].any()  # the mutation fired and reset `stagnation`
+    assert int(final.since_improved) == 12 > int(final.stagnation)
+
+
+@pytest.mark.parametrize("make", [pso.PSOConfig, ahpso.AHPSOConfig])
 def test_walls_do_not_trap_particles(make):
     """Shifted 30-D sphere in [-100, 100]: a particle on a wall comes back. With the old clamp
     (position clipped, velocity kept) plain PSO's median was 1e4, a coordinate stuck at +-100."""
@@ -188,7 +221,7 @@ def test_walls_do_not_trap_particles(make):
     start = jax.random.uniform(jax.random.PRNGKey(1), (20, 30), minval=-100.0, maxval=100.0)
     state = algo.init(jax.random.PRNGKey(2), jnp.zeros(30), cfg).replace(positions=start, pbest=start)
     fitness = jax.vmap(lambda x: sphere(x - shift))
-    final, _ = jax.jit(lambda s: swarm.run(lambda _, x: fitness(x), lambda k, st: algo.move(k, st, cfg), s,
+    final, _ = jax.jit(lambda s: swarm.run(lambda _, x: fitness(x), lambda _: s, lambda k, st: algo.move(k, st, cfg),
                                            jax.random.PRNGKey(3), cfg.iterations))(state)
     assert (np.abs(np.asarray(final.positions)) <= 100.0).all()
     on_wall = np.isclose(np.abs(np.asarray(final.positions)), 100.0).mean()

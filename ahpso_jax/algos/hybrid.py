@@ -10,8 +10,9 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   drift it); it stays PPO's. So are `ppo.normalize_obs`'s observation
   statistics: every particle sees observations normalised as PPO's actor does.
 - the optimiser is AHPSO (`swarm.method=ahpso`, section 3) or plain PSO
-  (`pso`, Clerc-Kennedy constants) under the same interval, particles,
-  iterations, init scale and velocity clamp: the ablation.
+  (`pso`, Clerc-Kennedy constants by default) under the same interval,
+  particles, iterations, init scale and velocity clamp: the ablation. Every
+  option of either optimiser is a `swarm.*` key of the same name.
 - fitness f = -(mean return of `swarm.episodes` episodes), deterministic
   actions by default (`swarm.deterministic`). Within one swarm iteration every
   particle plays from the same start states (common random numbers). Episodes
@@ -74,6 +75,7 @@ bit).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import jax
@@ -119,7 +121,8 @@ class Phase:
 
 
 def swarm_config(swarm_cfg):
-    """The optimiser's config from the `swarm.*` keys of the same names (bounds stay unbounded)."""
+    """The optimiser's config from the `swarm.*` keys of the same names (`config.SwarmConfig` holds
+    every field of both optimisers' configs, so none is left out)."""
     cls = swarm.AHPSOConfig if swarm_cfg.method == "ahpso" else swarm.PSOConfig
     names = {f.name for f in dataclasses.fields(cls)} & set(swarm_cfg)
     values = {name: swarm_cfg[name] for name in names}
@@ -188,7 +191,6 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     critic_optimizer, update_critic = make_critic_update(networks.make_critic(cfg.network, cfg.ppo.normalize_obs),
                                                              cfg.ppo)
     swarm_cfg = swarm_config(s)
-    algo = swarm.algorithm(swarm_cfg)
     swarm_on = s.iterations > 0
     reuse = s.reuse == "ppo_batch"
     fresh_episodes = s.critic_update or reuse  # the adopted actor's fresh episodes are played
@@ -210,56 +212,37 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         # the particles' loops run side by side until the last one stops: that is what is computed
         return ev, ev.lengths.sum(), ev.simulated_steps.max() * positions.shape[0]
 
+    def stop(state: swarm.SwarmState):
+        """The phase's stop rule, checked before each move: gbest's return reaches the task's maximum
+        (`env.max_return`, where the env declares one; exact: gbest changes only on a strictly
+        better fitness, so no later move can change what the phase adopts), or the budgets
+        `swarm.stop_at_return` and `swarm.patience` (not exact)."""
+        rules = []
+        if stop_at_return is not None:
+            rules.append(-state.gbest_fitness >= stop_at_return)
+        if s.patience is not None:
+            rules.append(state.since_improved >= s.patience)
+        return functools.reduce(jnp.logical_or, rules)
+
     def search(x0, unravel, fixed, key):
-        """Eq 6-21 from x0 in Algorithm 1's order (as `swarm.state.run`): the start is evaluated,
-        then each of the `swarm.iterations` moves, the last one included. The phase stops early
-        once gbest's return reaches the task's maximum (`env.max_return`, where the env declares
-        one; exact: gbest changes only on a strictly better fitness, so no later move can change
-        what the phase adopts), or by `swarm.stop_at_return` or `swarm.patience` (budgets, not
-        exact). The remaining iterations are skipped (no move, no episode, no step), so a stopped
-        phase is the full phase cut short. Returns (final state, history [iterations + 1], row 0
-        the start)."""
-        k_first, k_rest = jax.random.split(key)
+        """Eq 6-21 from x0 (Algorithm 1's inner loop, `swarm.run_population`): the start is
+        evaluated, then each of the `swarm.iterations` moves, the last one included, until the stop
+        rule holds; a stopped phase is the full phase cut short. Returns (final state, history
+        [iterations + 1], row 0 the start, with each evaluation's env steps)."""
 
-        def told(carry, k_eval, mutated):
-            state, since = carry  # since: evaluations since gbest last improved
-            ev, real, simulated = play(evaluate_fitness, state.positions, unravel, fixed, k_eval, s.episodes)
-            new = swarm.tell(state, -ev.returns.mean(axis=1))
-            since = jnp.where(new.gbest_fitness < state.gbest_fitness, 0, since + 1)
-            return (new, since), {"gbest_fitness": new.gbest_fitness, "particle0_fitness": new.fitness[0],
-                                  "mutated": mutated, "env_steps": real, "env_steps_simulated": simulated}
+        def fitness(k_eval, positions):  # f = -(mean return of the particle's episodes)
+            ev, real, simulated = play(evaluate_fitness, positions, unravel, fixed, k_eval, s.episodes)
+            return -ev.returns.mean(axis=1), {"env_steps": real, "env_steps_simulated": simulated}
 
-        def body(carry, keys):
-            k_move, k_eval = keys
-
-            def step(carry):
-                moved = algo.move(k_move, carry[0], swarm_cfg)
-                return told((moved, carry[1]), k_eval, moved.mutated)
-
-            if stop_at_return is None and s.patience is None:
-                return step(carry)
-            state, since = carry
-            stop = jnp.bool_(False)
-            if stop_at_return is not None:
-                stop |= -state.gbest_fitness >= stop_at_return
-            if s.patience is not None:
-                stop |= since >= s.patience
-            zero = jnp.zeros((), jnp.int32)
-            skipped = {"gbest_fitness": state.gbest_fitness, "particle0_fitness": state.fitness[0],
-                       "mutated": jnp.bool_(False), "env_steps": zero, "env_steps_simulated": zero}
-            return jax.lax.cond(stop, lambda c: (c, skipped), step, carry)
-
-        k_init, k_start = jax.random.split(k_first)
-        carry, first = told((algo.init(k_init, x0, swarm_cfg), jnp.zeros((), jnp.int32)), k_start,
-                            jnp.zeros((), bool))
-        (final, _), rest = jax.lax.scan(body, carry, jax.random.split(k_rest, (s.iterations, 2)))
-        return final, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+        has_stop = stop_at_return is not None or s.patience is not None
+        return swarm.run_population(fitness, x0, key, swarm_cfg, stop if has_stop else None)
 
     def phase(params, critic_opt_state, key, critic_lr) -> Phase:
+        # Algorithm 1: "Assigning PPO network parameters to particles" (x0; particle 0 is it exactly)
         swarmed, fixed = split_fixed(params["actor"])
         x0, unravel = ravel_pytree(swarmed)
         k_search, k_verify, k_critic = jax.random.split(key, 3)
-        final, history = search(x0, unravel, fixed, k_search)
+        final, history = search(x0, unravel, fixed, k_search)  # Algorithm 1: "for t <- 1 to T do ... end"
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
         real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
         nan = jnp.float32(jnp.nan)
@@ -273,7 +256,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             real, simulated = real + real_v, simulated + simulated_v
         else:
             accepted, x_new, verified_gain = jnp.bool_(True), final.gbest, nan
-        new_params = {**params, "actor": join_fixed(unravel(x_new), fixed)}
+        new_params = {**params, "actor": join_fixed(unravel(x_new), fixed)}  # Algorithm 1: "theta <- G_best"
         loss_before = loss_after = nan
         episodes = None
         if fresh_episodes:
@@ -281,7 +264,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                                            s.critic_episodes)
             real, simulated = real + real_c, simulated + simulated_c
             episodes = jax.tree.map(lambda e: e[0], ev.episodes)
-        if s.critic_update:
+        if s.critic_update:  # section 4: the population "update[s] the evaluation network"
             if s.critic_adam == "reset":
                 critic_opt_state = critic_optimizer.init(params["critic"])
             critic, critic_opt_state, loss_before, loss_after = update_critic(
@@ -302,6 +285,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         return Phase(new_params, critic_opt_state, metrics, final, history, episodes)
 
     def cycle(state: HybridState):
+        # Algorithm 1: "for iteration = 1, 2, ...": rollouts, advantages, the surrogate, theta_old <- theta
         run_ppo = lambda ppo_state, n: jax.lax.scan(lambda st, _: ppo_iteration(st), ppo_state, None, n)  # noqa: E731
         if reuse:  # the cycle's first iteration trains on the last phase's episodes too (if it played any)
             played = state.reused.length.sum() > 0
@@ -313,7 +297,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             ppo_state, ppo_metrics = run_ppo(state.ppo, s.interval)
         swarm_key, k_phase = jax.random.split(state.swarm_key)
         critic_opt_state, reused = state.critic_opt_state, state.reused
-        if swarm_on:  # the critic's steps at PPO's learning rate of the moment (annealed as PPO's)
+        if swarm_on:  # Algorithm 1: "if Meet the conditions for AHPSO intervention": every interval-th iteration
+            # the critic's steps at PPO's learning rate of the moment (annealed as PPO's)
             critic_lr = learning_rate(ppo.update_count(ppo_state.opt_state))
 
             def run_phase(params, critic_opt_state):

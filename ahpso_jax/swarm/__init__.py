@@ -31,15 +31,15 @@ def algorithm(cfg):
         raise TypeError(f"config must be AHPSOConfig or PSOConfig, got {type(cfg).__name__}") from None
 
 
-def run_population(evaluate: Callable, x0: jax.Array, key, cfg):
-    """Run a swarm from flat `x0` [D]; `evaluate(key, positions [P, D]) -> fitness [P]`.
+def run_population(evaluate: Callable, x0: jax.Array, key, cfg, stop: Callable | None = None):
+    """Run the swarm `cfg` configures from flat `x0` [D] (`state.run`, with its stop rule);
+    `evaluate(key, positions [P, D]) -> fitness [P]` or (fitness, info).
 
-    Returns (final SwarmState, history dict of [iterations] arrays).
+    Returns (final SwarmState, history dict of [iterations + 1] arrays, row 0 the start).
     """
     algo = algorithm(cfg)
-    k_init, k_run = jax.random.split(key)
-    state = algo.init(k_init, x0, cfg)
-    return run(evaluate, lambda k, s: algo.move(k, s, cfg), state, k_run, cfg.iterations)
+    return run(evaluate, lambda k: algo.init(k, x0, cfg), lambda k, s: algo.move(k, s, cfg), key, cfg.iterations,
+               stop)
 
 
 def minimize(fitness_fn: Callable, x0, key, cfg=AHPSOConfig()):

@@ -13,6 +13,8 @@ Protocol (evosax-style, one evaluation per iteration):
         state = move(key, state, cfg)                   # the optimiser's update, schedules at t / T
         state = tell(state, fitness(state.positions))   # pbest, gbest, stagnation
 
+`run` is that loop, in one `lax.scan`, with an optional stop rule.
+
 Algorithm 1's order: every one of the T moves is evaluated, the last (w_min,
 c1_min, c2_max) included, so `iterations` = T swarm iterations cost
 `(T + 1) * num_particles` fitness evaluations. Fitness is minimised; NaN
@@ -39,7 +41,8 @@ class SwarmState:
     gbest: jax.Array  # [D]
     gbest_fitness: jax.Array  # []
     improve_streak: jax.Array  # [P] int: consecutive tells in which the particle's pbest improved
-    stagnation: jax.Array  # [] int: consecutive tells without a gbest improvement
+    stagnation: jax.Array  # [] int: consecutive tells without a gbest improvement (the mutation resets it)
+    since_improved: jax.Array  # [] int: consecutive tells without a gbest improvement (nothing resets it)
     iteration: jax.Array  # [] int: tells so far
     mutated: jax.Array  # [] bool: whether the last move applied the Cauchy mutation
 
@@ -60,6 +63,7 @@ def init(key, x0: jax.Array, num_particles: int, init_scale: float) -> SwarmStat
         gbest_fitness=jnp.asarray(jnp.inf),
         improve_streak=jnp.zeros((num_particles,), jnp.int32),
         stagnation=jnp.zeros((), jnp.int32),
+        since_improved=jnp.zeros((), jnp.int32),
         iteration=jnp.zeros((), jnp.int32),
         mutated=jnp.zeros((), bool),
     )
@@ -85,6 +89,7 @@ def tell(state: SwarmState, fitness: jax.Array) -> SwarmState:
         gbest_fitness=jnp.where(g_improved, pbest_fitness[best], state.gbest_fitness),
         improve_streak=jnp.where(improved, state.improve_streak + 1, 0),
         stagnation=jnp.where(g_improved, 0, state.stagnation + 1),
+        since_improved=jnp.where(g_improved, 0, state.since_improved + 1),
         iteration=state.iteration + 1,
     )
 
@@ -107,33 +112,59 @@ def clip_motion(positions, velocities, v_max: float, x_min: float, x_max: float)
     return jnp.clip(moved, x_min, x_max), jnp.where(outside, -0.5 * velocities, velocities)
 
 
-def run(evaluate: Callable, move: Callable, state: SwarmState, key, iterations: int):
-    """Algorithm 1's loop in one `lax.scan`: evaluate the start, then `iterations` rounds of
-    move -> evaluate -> tell, so every move is evaluated, the last one included.
+HISTORY = ("gbest_fitness", "mean_fitness", "stagnation", "particle0_fitness", "mutated")  # run's own rows
 
-    `evaluate(key, positions [P, D]) -> fitness [P]`; `move(key, state) -> state`.
+
+def run(evaluate: Callable, init: Callable, move: Callable, key, iterations: int, stop: Callable | None = None):
+    """Algorithm 1's loop in one `lax.scan`: evaluate the start, then `iterations` rounds of
+    move -> evaluate -> tell, so every move is evaluated, the last one included. The one swarm
+    loop: `run_population`, `minimize` and the hybrid's phase all call it.
+
+    - `init(key) -> state`; `move(key, state) -> state`.
+    - `evaluate(key, positions [P, D])` returns the fitness [P], or (fitness, info): `info`, a dict
+      of arrays, is recorded in the history beside the swarm's own rows (the hybrid's env steps).
+    - `stop(state) -> bool`, checked before each move: once it holds, the remaining iterations
+      are skipped (no move, no evaluation; their rows repeat the state and their info is zeros),
+      so a stopped run is the full run cut short. None: every iteration runs.
+    - Keys: `key -> (k_first, k_rest)`, `k_first -> (k_init, k_start)`; the start is evaluated
+      with `k_start`, move t and its evaluation with row t of `split(k_rest, (iterations, 2))`.
+
     Returns the final state (after the last tell) and a per-evaluation history of
     `iterations + 1` rows, row 0 the start; `mutated[k]` says whether the positions of
     evaluation k came from a move that applied the mutation.
     """
     k_first, k_rest = jax.random.split(key)
+    k_init, k_start = jax.random.split(k_first)
 
-    def told(state, key, mutated):
-        state = tell(state, evaluate(key, state.positions))
-        history = {
+    def row(state, mutated):  # the HISTORY rows
+        return {
             "gbest_fitness": state.gbest_fitness,
             "mean_fitness": jnp.mean(jnp.where(jnp.isfinite(state.fitness), state.fitness, jnp.nan)),
             "stagnation": state.stagnation,
             "particle0_fitness": state.fitness[0],  # at row 0: the starting point x0 itself
             "mutated": mutated,
         }
-        return state, history
+
+    def told(state, key, mutated):
+        out = evaluate(key, state.positions)
+        fitness, info = out if isinstance(out, tuple) else (out, {})
+        state = tell(state, fitness)
+        return state, {**row(state, mutated), **info}
+
+    state, first = told(init(k_init), k_start, jnp.zeros((), bool))
+    skipped_info = {k: jnp.zeros_like(v) for k, v in first.items() if k not in HISTORY}
 
     def body(state, keys):
         k_move, k_eval = keys
-        moved = move(k_move, state)
-        return told(moved, k_eval, moved.mutated)
 
-    state, first = told(state, k_first, jnp.zeros((), bool))
+        def step(state):
+            moved = move(k_move, state)
+            return told(moved, k_eval, moved.mutated)
+
+        if stop is None:
+            return step(state)
+        skipped = {**row(state, jnp.zeros((), bool)), **skipped_info}
+        return jax.lax.cond(stop(state), lambda st: (st, skipped), step, state)
+
     state, rest = jax.lax.scan(body, state, jax.random.split(k_rest, (iterations, 2)))  # one batched split
     return state, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
