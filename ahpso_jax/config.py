@@ -11,6 +11,7 @@ is valid, which the CLI prints before exiting with status 2.
 from __future__ import annotations
 
 import dataclasses
+import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any, ClassVar, Dict, List, Optional
@@ -98,30 +99,34 @@ class NetworkConfig:
                  f"network.activation={n.activation!r} is not an activation; valid: {', '.join(ACTIVATIONS)}")
 
 
-@dataclass
-class SwarmConfig:
-    """AHPSO-PPO's swarm phase (Table 1 defaults); `iterations=0` switches the swarm off."""
+def _optimiser_options(*configs) -> list:
+    """Every field of the swarm optimisers' configs, once, with its type and default: the `swarm.*`
+    keys that `hybrid.swarm_config` hands on by name."""
+    options = {}
+    for cls in configs:
+        types = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            options.setdefault(f.name, (f.name, types[f.name], field(default=f.default)))
+    return list(options.values())
 
-    num_particles: int = 20
+
+# AHPSO's options (Table 1, eq 6-21, and the documented departures: eq13_random, eq15_random,
+# eq15_toward_better, bounded_mutation) and plain PSO's constants (w, c1, c2; swarm.method=pso),
+# derived from the optimisers' own configs, so each is a key with the optimiser's default
+_OptimiserOptions = dataclasses.make_dataclass("_OptimiserOptions", _optimiser_options(AHPSOConfig, PSOConfig))
+
+
+@dataclass
+class SwarmConfig(_OptimiserOptions):
+    """AHPSO-PPO's swarm phase: the optimiser's options (derived above; the hybrid's own defaults
+    below), then the phase's; `iterations=0` switches the swarm off."""
+
     interval: int = 5  # PPO iterations between swarm phases
-    iterations: int = 20  # swarm iterations per phase (T)
-    # Table 1's schedules and the mutation, from the optimiser's own defaults (one place for them)
-    w_max: float = AHPSOConfig.w_max
-    w_min: float = AHPSOConfig.w_min
-    c1_max: float = AHPSOConfig.c1_max
-    c1_min: float = AHPSOConfig.c1_min
-    c2_min: float = AHPSOConfig.c2_min
-    c2_max: float = AHPSOConfig.c2_max
-    sigma: float = AHPSOConfig.sigma  # Cauchy mutation scale (eq 21)
-    stagnation_limit: int = AHPSOConfig.stagnation_limit  # K (not in the paper)
-    elite_streak: int = AHPSOConfig.elite_streak  # EP: pbest improved in each of the last k iterations
-    # the mutation's jump clipped to [-v_max, v_max] per coordinate (not the paper; false: eq 21 as written)
-    bounded_mutation: bool = AHPSOConfig.bounded_mutation
     init_scale: float = 0.05  # particles 1..: actor params + N(0, init_scale^2)
     v_max: float = 0.05  # per-step velocity clamp, in parameter units
     episodes: int = 1  # M: episodes per fitness evaluation
     deterministic: bool = True  # fitness from the greedy / mean action
-    method: str = "ahpso"  # ahpso (section 3) | pso (plain PSO, Clerc-Kennedy constants: the ablation)
+    method: str = "ahpso"  # ahpso (section 3) | pso (plain PSO with w, c1, c2: the ablation)
     critic_update: bool = True  # section 4: the critic learns from the phase (docs/ahpso.md)
     critic_episodes: int = 4  # fresh episodes of the adopted actor's sampling policy, the critic's data
     critic_adam: str = "persist"  # the critic's Adam state across phases: persist | reset (each phase)
@@ -161,6 +166,7 @@ class SwarmConfig:
             _require(s[key] >= 1, f"swarm.{key}={s[key]} must be >= 1")
         for key in ("init_scale", "v_max", "sigma"):
             _require(s[key] >= 0, f"swarm.{key}={s[key]} must be >= 0")
+        _require(s.x_min < s.x_max, f"swarm.x_min={s.x_min} must be < swarm.x_max={s.x_max}")
         # Table 1's schedules run from the first value to the second (eq 8-10)
         for low, high in (("w_min", "w_max"), ("c1_min", "c1_max"), ("c2_min", "c2_max")):
             _require(s[low] <= s[high], f"swarm.{low}={s[low]} must be <= swarm.{high}={s[high]}")
