@@ -4,11 +4,11 @@ worker thread when the program runs unsharded.
 Sharded seeds. With one host device per core, `training.seed_keys` shards the seed axis over
 them and the same single compiled program runs each shard on its own core (8 vmapped seeds on
 one device left the second core idle: 5.8x one seed's wall-clock; sharded, 2.7x;
-`experiments/bench_seed_sharding.py`).
+`experiments/lab/bench_seed_sharding.py`).
 
 One thread when unsharded. XLA:CPU runs a program's independent operations (the actor's and
 the critic's, say) side by side on its intra-op thread pool. At our sizes (matmuls of 128 x 64)
-handing each one to another core costs more than it saves (`experiments/bench_cpu_threads.py`,
+handing each one to another core costs more than it saves (`experiments/lab/bench_cpu_threads.py`,
 its results in docs/performance.md). The pool's size is read from `PJRT_NPROC` when JAX creates its CPU
 backend. So a run whose rows (seeds x sweep settings) no device count above one divides gets
 one device and `PJRT_NPROC=1`; the sharded runs keep the whole pool, which measured no slower.

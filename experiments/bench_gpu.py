@@ -30,6 +30,7 @@ from pathlib import Path
 import jax
 
 import bench_ppo
+from common import RESULTS, stamp, write_md
 
 HERE = Path(__file__).resolve().parent
 TESTS = ["tests/test_kernels.py", "tests/test_training.py::test_a_seeds_numbers_do_not_depend_on_how_the_run_is_cut",
@@ -42,6 +43,7 @@ def main() -> None:
     ap.add_argument("--purejaxrl-python", default=sys.executable)
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
+    st = stamp()  # the code as it is when the run starts
     backend = jax.default_backend()
     small = ["total_timesteps=20480"] if args.quick else []
     rows = []
@@ -71,9 +73,7 @@ def main() -> None:
              f"`python experiments/bench_gpu.py{' --quick' if args.quick else ''}`; jax {jax.__version__}, "
              f"{datetime.date.today().isoformat()}.", "", "| | ours | PureJaxRL's own |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
-    out = HERE / "results" / f"bench_gpu_{backend}{'_quick' if args.quick else ''}.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_md(RESULTS / f"bench_gpu_{backend}{'_quick' if args.quick else ''}.md", "\n".join(lines), st)
 
 
 if __name__ == "__main__":

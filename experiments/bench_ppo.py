@@ -34,7 +34,7 @@ from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.run.run_dir import forward_fill
 from ahpso_jax.training import compiler_options
 
-RESULTS = Path(__file__).parent / "results"
+from common import RESULTS, stamp, write_json, write_md  # noqa: E402
 PUREJAXRL_CARTPOLE = ["preset=purejaxrl_cartpole"]
 REPEATS = 3  # ours and PureJaxRL's same-work rows: the fastest of 3 runs of the compiled program, each
 OURS_ON_PUREJAXRL_BUDGET = PUREJAXRL_CARTPOLE + ["network.actor_hidden=[64]", "network.critic_hidden=[64]",
@@ -178,6 +178,7 @@ def main() -> None:
     if args.time_one:
         print(json.dumps(_time_here(json.loads(args.time_one), args.repeats), default=float))
         return
+    st = stamp()  # the code as it is when the run starts
     out = {"device": f"{jax.devices()[0].device_kind} ({jax.default_backend()}), {platform.processor() or platform.machine()}",
            "jax": jax.__version__}
 
@@ -226,11 +227,8 @@ def main() -> None:
             out["shell"][env] = {"wall_s": wall, "final_return": summary["final_return"],
                                  "compile_s": summary["compile_time_s"], "train_s": summary["train_time_s"]}
 
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_ppo.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
-    md = render(out)
-    (RESULTS / "bench_ppo.md").write_text(md)
-    print(md)
+    write_json(RESULTS / "bench_ppo.json", out, st)
+    write_md(RESULTS / "bench_ppo.md", render(out), st)
 
 
 def render(out: dict) -> str:

@@ -26,7 +26,6 @@ Saves experiments/results/bench_scaling.{csv,md,png}.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import resource
@@ -36,19 +35,16 @@ import time
 from pathlib import Path
 
 from ahpso_jax import host_devices
+from ahpso_jax.training import compiler_options
 
-host_devices.split_cpu()  # before JAX starts: one host device per core, for the sharded seeds
+import jax
+import numpy as np
 
-from ahpso_jax.training import compiler_options  # noqa: E402
+from ahpso_jax import config, training
+from ahpso_jax.host_devices import FLAG
+from ahpso_jax.run.run_dir import forward_fill
+from common import RESULTS, png_metadata, stamp, write_csv, write_md
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ahpso_jax import config, training  # noqa: E402
-from ahpso_jax.host_devices import FLAG  # noqa: E402
-from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
-
-RESULTS = Path(__file__).parent / "results"
 THRESHOLDS = {"cartpole": 475, "inverted_pendulum": 450}
 SEEDS = (1, 8, 64, 256)
 # (env, algo) -> (extra overrides, largest seed count on one device, largest on all cores). AHPSO-PPO
@@ -111,7 +107,7 @@ def measure(overrides: list[str]) -> dict:
             "peak_rss_gib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2)}
 
 
-def plot(rows: list[dict], path: Path) -> None:
+def plot(rows: list[dict], path: Path, st: dict) -> None:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 4), dpi=100)
@@ -134,10 +130,11 @@ def plot(rows: list[dict], path: Path) -> None:
     ax_rate.legend(fontsize=7)
     fig.suptitle("Scaling with seeds on this machine (cartpole 475, inverted_pendulum 450)")
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, metadata=png_metadata(st))
 
 
 def main() -> None:
+    host_devices.split_cpu()  # one host device per core, before JAX starts
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="1 and 8 seeds only")
     ap.add_argument("--envs", default="cartpole,inverted_pendulum")
@@ -147,6 +144,7 @@ def main() -> None:
     if args.measure:
         print(json.dumps(measure(json.loads(args.measure))))
         return
+    st = stamp()  # the code as it is when the run starts
     rows = []
     t_all = time.perf_counter()
     for env in args.envs.split(","):
@@ -165,13 +163,9 @@ def main() -> None:
         print(r, flush=True)
     total_s = time.perf_counter() - t_all
 
-    RESULTS.mkdir(exist_ok=True)
     all_rows = rows + sweep_rows
-    with open(RESULTS / "bench_scaling.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(all_rows[0]))
-        w.writeheader()
-        w.writerows(all_rows)
-    plot(rows, RESULTS / "bench_scaling.png")
+    write_csv(RESULTS / "bench_scaling.csv", list(all_rows[0]), (r.values() for r in all_rows), st)
+    plot(rows, RESULTS / "bench_scaling.png", st)
     fmt = lambda x: "not reached" if x is None else f"{x:.2f}"  # noqa: E731
     one = {(r["env"], r["algo"]): r for r in rows if r["seeds"] == 1}
     lines = [f"# Scaling with seeds ({len(jax.devices())} host devices; {total_s / 60:.0f} min for the whole script)", "",
@@ -194,8 +188,7 @@ def main() -> None:
               f"| 3 x 3 sweep x 8 seeds | {swept['compile_s']:.1f} | {swept['train_s']:.2f} | "
               f"{swept['train_s'] / plain['train_s']:.2f} |"]
     md = "\n".join(lines) + "\n"
-    (RESULTS / "bench_scaling.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "bench_scaling.md", md, st)
 
 
 if __name__ == "__main__":

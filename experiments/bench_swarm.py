@@ -21,9 +21,7 @@ of the time measured (the D = 500 timing is also given with `jnp.cos`).
 from __future__ import annotations
 
 import argparse
-import csv
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -33,8 +31,8 @@ from ahpso_jax import swarm
 from ahpso_jax.swarm import AHPSOConfig, PSOConfig, ahpso, pso
 from ahpso_jax.swarm.state import run
 from ahpso_jax.kernels.trig import cos_2pi  # XLA's CPU cos is a scalar call: see trig.py
+from common import RESULTS, stamp, write_csv, write_md
 
-RESULTS = Path(__file__).parent / "results"
 
 
 def sphere(x):
@@ -85,7 +83,8 @@ def solve(name, dim, cfg, seeds):
         fitness = jax.vmap(lambda x: fn(x - shift + OPTIMUM.get(name, 0.0)))
         start = jax.random.uniform(k_start, (cfg.num_particles, dim), minval=-bound, maxval=bound)
         state = algo.init(k_init, jnp.zeros(dim), cfg).replace(positions=start, pbest=start)  # the whole box
-        final, _ = run(lambda _, x: fitness(x), lambda k, st: algo.move(k, st, cfg), state, k_run, cfg.iterations)
+        final, _ = run(lambda _, x: fitness(x), lambda _: state, lambda k, st: algo.move(k, st, cfg), k_run,
+                       cfg.iterations)
         return final.gbest_fitness
 
     compiled = jax.jit(jax.vmap(one)).lower(jax.random.split(jax.random.PRNGKey(0), seeds)).compile()
@@ -130,6 +129,7 @@ def main():
     ap.add_argument("--dims", default="10,30,100", help="comma-separated dimensions")
     ap.add_argument("--out", default="bench_swarm", help="results/<out>.{csv,md}")
     args = ap.parse_args()
+    st = stamp()  # the code as it is when the run starts
     bad = [name for name in args.problems.split(",") if name not in PROBLEMS]
     if bad:
         ap.error(f"--problems: unknown {', '.join(bad)}; choose from {', '.join(PROBLEMS)}")
@@ -149,11 +149,7 @@ def main():
                           f"IQR [{q1:.4g}, {q3:.4g}]  {ms:.3f} s / 1000 it", flush=True)
     single = single_swarm_time(rastrigin)
     single_jnp_cos = single_swarm_time(rastrigin_jnp_cos)
-    RESULTS.mkdir(exist_ok=True)
-    with open(RESULTS / f"{args.out}.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(RESULTS / f"{args.out}.csv", list(rows[0]), (r.values() for r in rows), st)
     fmt = lambda r: f"{r['median']:.4g} [{r['q1']:.3g}, {r['q3']:.3g}]"
     cells = {}  # (bounds, problem, dim) -> {algo: row}
     for r in rows:
@@ -180,8 +176,7 @@ def main():
               f"in the fitness instead of `cos_2pi`: AHPSO {single_jnp_cos['ahpso'] * 1000:.1f} ms, "
               f"PSO {single_jnp_cos['pso'] * 1000:.1f} ms."]
     md = "\n".join(lines) + "\n"
-    (RESULTS / f"{args.out}.md").write_text(md)
-    print(md)
+    write_md(RESULTS / f"{args.out}.md", md, st)
 
 
 if __name__ == "__main__":

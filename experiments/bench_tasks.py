@@ -27,25 +27,23 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
+import json
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 from ahpso_jax import host_devices
+import jax
+import numpy as np
 
-host_devices.split_cpu()
+from ahpso_jax import config, stats
+from ahpso_jax.algos.hybrid import split_fixed
+from ahpso_jax.run import run_dir as run_dir_lib
+from ahpso_jax.run.run_dir import forward_fill
+from ahpso_jax.train import run
+from common import RESULTS, stamp, stamp_lines
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ahpso_jax import config, stats  # noqa: E402
-from ahpso_jax.algos.hybrid import split_fixed  # noqa: E402
-from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
-from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
-from ahpso_jax.train import run  # noqa: E402
-
-RESULTS = Path(__file__).parent / "results"
 PHASES = 2  # swarm phases in the phase-cost run
 
 # The usual thresholds (the issue's; Gymnasium registers 9,100 for MuJoCo's InvertedDoublePendulum) and
@@ -132,7 +130,8 @@ def fmt(triple, digits=0) -> str:
     return f"{point:,.{digits}f} [{lo:,.{digits}f}, {hi:,.{digits}f}]"
 
 
-def write(out: Path, results: dict, seeds: int, window: int, command: str) -> str:
+def write(out: Path, results: dict, seeds: int, window: int, command: str, st: dict) -> str:
+    """The table (returned and written, stamped with `st`) and the per-seed CSV."""
     date = datetime.date.today().isoformat()
     lines = [f"# PPO on the harder tasks, and a swarm phase's cost there ({seeds} seeds)", "",
              f"`{command}`, jax {jax.__version__}, {jax.devices()[0].platform} "
@@ -166,8 +165,9 @@ def write(out: Path, results: dict, seeds: int, window: int, command: str) -> st
                      f"| {h['ppo_iteration_s']:.2f}, {h['ppo_iteration_steps']:,} "
                      f"| {h['real_per_phase'] / h['ppo_iteration_steps']:.1f}x |")
     text = "\n".join(lines) + "\n"
-    (out.with_suffix(".md")).write_text(text)
+    out.with_suffix(".md").write_text(stamp_lines(st) + text)
     with open(out.with_suffix(".csv"), "w", newline="") as f:
+        f.write(f"# stamp: {json.dumps(st)}\n")  # common.write_csv's first line
         w = csv.writer(f)
         keys = list(next(iter(results.values()))["ppo"]["per_seed"])
         w.writerow(["task", "seed"] + keys)
@@ -178,6 +178,8 @@ def write(out: Path, results: dict, seeds: int, window: int, command: str) -> st
 
 
 def main(argv=None):
+    host_devices.split_cpu()  # one host device per core, before JAX starts
+    st = stamp()  # the code as it is when the run starts
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated, from: " + ", ".join(TASKS))
     ap.add_argument("--seeds", type=int, default=8)
@@ -205,7 +207,7 @@ def main(argv=None):
     finally:
         shutil.rmtree(work, ignore_errors=True)
     command = " ".join(["cd experiments && python bench_tasks.py"] + (sys.argv[1:] if argv is None else argv))
-    print(write(out, results, seeds, args.window, command))
+    print(write(out, results, seeds, args.window, command, st))
 
 
 if __name__ == "__main__":

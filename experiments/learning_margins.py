@@ -30,7 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import test_learning  # noqa: E402  (the test's own cases, so that the two cannot drift apart)
 
-from provenance import RESULTS, cpu, stamp, stamp_lines  # noqa: E402
+from common import RESULTS, cpu, stamp, stamp_lines  # noqa: E402
 
 
 def train(args: list[str], work: Path) -> list[float]:

@@ -44,7 +44,7 @@ Writes `experiments/results/fig5_cartpole/` (or `fig6_inverted_pendulum/`):
   time at every PPO iteration of every run), so every per-seed number
   recomputes from the committed files (`tests/test_claims.py` does).
 
-Every file carries its stamp (`provenance.py`: commit, command, jax version,
+Every file carries its stamp (`common.py`: commit, command, jax version,
 device, date): the first line of the Markdown and CSV files, a key of
 timing.json, the PNGs' text chunk.
 """
@@ -58,17 +58,14 @@ import shutil
 from pathlib import Path
 
 from ahpso_jax import host_devices
+import numpy as np
 
-host_devices.split_cpu()
-
-import numpy as np  # noqa: E402
-
-from ahpso_jax import config, evaluate_run, stats  # noqa: E402
-from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
-from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
-from ahpso_jax.train import run  # noqa: E402
-from ahpso_jax.training import make_env  # noqa: E402
-from provenance import RESULTS, png_metadata, stamp, stamp_lines, write_csv  # noqa: E402
+from ahpso_jax import config, evaluate_run, stats
+from ahpso_jax.run import run_dir as run_dir_lib
+from ahpso_jax.run.run_dir import forward_fill
+from ahpso_jax.train import run
+from ahpso_jax.training import make_env
+from common import RESULTS, png_metadata, stamp, stamp_lines, write_csv
 
 FIGURES = {"fig5": ("cartpole", (400, 475)), "fig6": ("inverted_pendulum", (400, 450))}
 # PPO iterations between deterministic evaluations on fresh episodes (`eval_every`): ~29 a run
@@ -398,6 +395,7 @@ def write_robustness(out: Path, env: str, seeds: int, results: dict, perturbatio
 
 
 def main(argv=None):
+    host_devices.split_cpu()  # one host device per core, before JAX starts
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--figure", choices=sorted(FIGURES), required=True)
     ap.add_argument("--seeds", type=int, default=16)

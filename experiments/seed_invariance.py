@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results"
+from common import RESULTS, stamp, write_json, write_md  # noqa: E402
 TINY = {"ppo": ["total_timesteps=8192"],
         "ahpso_ppo": ["total_timesteps=8192", "swarm.num_particles=6", "swarm.iterations=3"],
         "ddpg": ["total_timesteps=4096", "ddpg.warmup_steps=1024"]}
@@ -105,6 +105,7 @@ def main():
     ap.add_argument("--algos", default="ppo,ahpso_ppo,ddpg")
     ap.add_argument("--seed-counts", default=",".join(map(str, SEED_COUNTS)))
     args = ap.parse_args()
+    st = stamp()  # the code as it is when the run starts
     algos = args.algos.split(",")
     seed_counts = [int(n) for n in args.seed_counts.split(",")]
     if args.worker:
@@ -155,11 +156,12 @@ def main():
                 on, off = times[f"{algo}/{seeds}/true"], times[f"{algo}/{seeds}/false"]
                 lines.append(f"| {algo} | {seeds} | {on:.2f} | {off:.2f} | {on / off - 1:+.0%} |")
     md = "\n".join(lines) + "\n"
-    print(md)
-    if not args.quick:
-        (RESULTS / "seed_invariance.md").write_text(md)
-        (RESULTS / "seed_invariance.json").write_text(json.dumps(
-            {"identical": {k: list(v) for k, v in table.items()}, "train_s": times}, indent=2) + "\n")
+    if args.quick:
+        print(md)
+    else:
+        write_md(RESULTS / "seed_invariance.md", md, st)
+        write_json(RESULTS / "seed_invariance.json",
+                   {"identical": {k: list(v) for k, v in table.items()}, "train_s": times}, st)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ half, so 0.5 is "as PPO").
 
 Writes `experiments/results/stability_<env>.md`, `.csv` (per seed), `_curves.csv.gz` (every
 seed's training return per PPO iteration) and `.png` (mean training return per PPO iteration,
-95% CI), each stamped with the commit and command (`provenance.py`).
+95% CI), each stamped with the commit and command (`common.py`).
 """
 
 from __future__ import annotations
@@ -37,18 +37,15 @@ import shutil
 from pathlib import Path
 
 from ahpso_jax import host_devices
+import jax
+import numpy as np
 
-host_devices.split_cpu()
-
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ahpso_jax import config, stats  # noqa: E402
-from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
-from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
-from ahpso_jax.train import run  # noqa: E402
-from ahpso_jax.training import make_env  # noqa: E402
-from provenance import RESULTS, png_metadata, stamp, stamp_lines, write_csv  # noqa: E402
+from ahpso_jax import config, stats
+from ahpso_jax.run import run_dir as run_dir_lib
+from ahpso_jax.run.run_dir import forward_fill
+from ahpso_jax.train import run
+from ahpso_jax.training import make_env
+from common import RESULTS, png_metadata, stamp, stamp_lines, write_csv
 
 HYBRID = ["algo=ahpso_ppo", "deterministic_batching=true"]
 RUNS = {
@@ -88,6 +85,7 @@ def per_seed(returns: np.ndarray, actor, solved: float, below: float) -> dict:
 
 
 def main(argv=None):
+    host_devices.split_cpu()  # one host device per core, before JAX starts
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="inverted_pendulum", choices=["inverted_pendulum", "cartpole"])
     ap.add_argument("--seeds", type=int, default=8)

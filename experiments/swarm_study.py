@@ -42,16 +42,15 @@ import sys
 import tempfile
 from pathlib import Path
 
-from reproduce import fmt, read_curves, run_config, train  # noqa: E402  (it splits the CPU into host devices on import)
+import jax
+import numpy as np
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+from ahpso_jax import config, host_devices, stats, training
+from ahpso_jax.run import run_dir as run_dir_lib
+from ahpso_jax.run.run_dir import forward_fill
+from common import RESULTS, png_metadata, stamp, stamp_lines
+from reproduce import fmt, read_curves, run_config, train
 
-from ahpso_jax import config, stats, training  # noqa: E402
-from ahpso_jax.run import run_dir as run_dir_lib  # noqa: E402
-from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
-
-RESULTS = Path(__file__).parent / "results"
 # task: the usual threshold (as in reproduce.py and bench_tasks.py)
 TASKS = {"cartpole": 475.0, "inverted_pendulum": 450.0, "gymnax/Pendulum-v1": -200.0, "gymnax/Acrobot-v1": -100.0,
          "gymnax/MountainCarContinuous-v0": 90.0}
@@ -159,7 +158,8 @@ def paired(a, b, seeds: int) -> str:
     return f"{point:.2f} [{lo:.2f}, {hi:.2f}]{mark}" + ("" if n == seeds else f" ({n} seeds)")
 
 
-def write(out: Path, results: dict, seeds: int, command: str) -> str:
+def write(out: Path, results: dict, seeds: int, command: str, st: dict) -> str:
+    """The table (returned and written, stamped with `st`) and the per-seed CSV."""
     date = datetime.date.today().isoformat()
     lines = [f"# Where does the swarm help? {seeds} seeds (0-{seeds - 1}, shared), each task's shipped defaults", "",
              f"`{command}`, jax {jax.__version__}, {jax.devices()[0].platform} ({len(jax.devices())} host devices), "
@@ -185,8 +185,9 @@ def write(out: Path, results: dict, seeds: int, command: str) -> str:
                       f"{r['ppo_steps']:,}"]
             lines.append(f"| {task} ({r['budget']:,}) | {name} | " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
-    (out / "table.md").write_text(text)
+    (out / "table.md").write_text(stamp_lines(st) + text)
     with open(out / "per_seed.csv", "w", newline="") as f:
+        f.write(f"# stamp: {json.dumps(st)}\n")  # common.write_csv's first line
         w = csv.writer(f)
         keys = list(next(iter(next(iter(results.values())).values()))["per_seed"])
         w.writerow(["task", "variant", "seed"] + keys)
@@ -197,7 +198,7 @@ def write(out: Path, results: dict, seeds: int, command: str) -> str:
     return text
 
 
-def plot(out: Path, results: dict) -> None:
+def plot(out: Path, results: dict, st: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -223,10 +224,12 @@ def plot(out: Path, results: dict) -> None:
     axes[0][0].set_ylabel("training return, IQM over seeds")
     axes[0][-1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "curves.png", dpi=110)
+    fig.savefig(out / "curves.png", dpi=110, metadata=png_metadata(st))
 
 
 def main(argv=None):
+    host_devices.split_cpu()  # one host device per core, before JAX starts
+    st = stamp()  # the code as it is when the run starts
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated, from: " + ", ".join(TASKS))
     ap.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated, from: " + ", ".join(VARIANTS))
@@ -276,8 +279,8 @@ def main(argv=None):
         if not args.work:
             shutil.rmtree(work, ignore_errors=True)
     command = " ".join(["cd experiments && python swarm_study.py"] + (sys.argv[1:] if argv is None else argv))
-    print(write(out, results, seeds, command))
-    plot(out, results)
+    print(write(out, results, seeds, command, st))
+    plot(out, results, st)
 
 
 if __name__ == "__main__":

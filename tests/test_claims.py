@@ -4,7 +4,7 @@ Each headline number of README.md's result section and of docs/results.md's main
 recomputed here from the committed per-seed files under experiments/results/ (arithmetic only: no
 run, so it holds on any CPU), formatted as the doc writes it, and must appear in the doc word for
 word. Change a number in a doc, or a value in a results file, and the test fails. Every results
-file must also carry its stamp (`experiments/provenance.py`).
+file must also carry its stamp (`experiments/common.py`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from ahpso_jax import stats
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
 sys.path.insert(0, str(ROOT / "experiments"))
-from provenance import read_csv  # noqa: E402
+from common import read_csv  # noqa: E402
 
 
 def table(path: Path, key: str = "run") -> dict:

@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 
 sys.path.insert(0, str(ROOT / "experiments"))
-from provenance import read_csv  # noqa: E402
+from common import read_csv  # noqa: E402
 
 
 @pytest.mark.slow

@@ -19,7 +19,7 @@ ppo.num_steps`), so the paper's epoch axis lines up; it is
   actions had |a| > 0.9 after 150k steps), so Gaussian noise alone explores
   little; an epsilon-random action flips it half the time.
   `configs/cartpole.yaml` sets it to 0.2 (chosen on seeds 100-107:
-  experiments/tune_ddpg_cartpole.py; within DDPG's seed spread there).
+  experiments/lab/tune_ddpg_cartpole.py; within DDPG's seed spread there).
 - The output layer starts at U[-3e-3, 3e-3] (Lillicrap et al.), weights and bias.
 - Critic target: r + gamma (1 - terminated) Q'(s', mu'(s')), where s' is the
   state the step reached before any auto-reset, so it bootstraps through

@@ -32,7 +32,7 @@ from ahpso_jax import kernels
 from ahpso_jax.algos import networks
 from ahpso_jax.envs import Env
 
-# Steps per chunk, chosen by experiments/bench_hybrid.py's sweep (its results: docs/performance.md).
+# Steps per chunk, chosen by experiments/lab/bench_hybrid.py's sweep (its results: docs/performance.md).
 # Each chunk costs a fixed overhead, more with seeds sharded over devices (the loop's predicate is
 # reduced over the whole batch, seeds included). On the MJX envs a vector step of 20 particles
 # costs far more than that overhead, so short chunks pay. On gymnax cartpole a vector step is cheap

@@ -1,6 +1,6 @@
 """Seeds sharded over host CPU devices against the same seeds on one device.
 
-    cd experiments && python bench_seed_sharding.py
+    python experiments/lab/bench_seed_sharding.py
 
 XLA runs one CPU program on one thread here (one seed on one core is as fast
 as on two), so 8 vmapped seeds on one device use one of the cores. The CLI
@@ -11,8 +11,13 @@ CartPole config: 1 seed, 8 seeds placed on one device, 8 seeds as the CLI
 shards them. Saves experiments/results/bench_seed_sharding.md.
 """
 
-import time
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_md  # noqa: E402
+
+import time
 
 from ahpso_jax import host_devices
 
@@ -26,7 +31,6 @@ import numpy as np  # noqa: E402
 from ahpso_jax import config, training  # noqa: E402
 from bench_ppo import PUREJAXRL_CARTPOLE  # noqa: E402
 
-RESULTS = Path(__file__).parent / "results"
 
 
 def timed(num_seeds: int, shard: bool) -> tuple[float, np.ndarray]:
@@ -43,6 +47,7 @@ def timed(num_seeds: int, shard: bool) -> tuple[float, np.ndarray]:
 
 
 def main():
+    s = stamp()  # the code as it is when the run starts
     one, _ = timed(1, False)
     eight, final_one_device = timed(8, False)
     sharded, final_sharded = timed(8, True)
@@ -55,8 +60,7 @@ def main():
              f"{', '.join(f'{x:.0f}' for x in final_sharded)} |"]
     md = "\n".join(lines) + "\n"
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_seed_sharding.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "bench_seed_sharding.md", md, s)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """What checkpoints cost: the default interval against none, side by side.
 
-`python experiments/bench_checkpoints.py [--repeats 3] [--out NAME] [key=value ...]` (default:
+`python experiments/lab/bench_checkpoints.py [--repeats 3] [--out NAME] [key=value ...]` (default:
 `env=inverted_pendulum`, the README's main command) trains the same config with `checkpoint_every=0` (no
 checkpoints), with the default (one checkpoint after each minute of training: none in a shorter run) and with
 a checkpoint every tenth of the run (the default before), interleaved, `--repeats` times each, through the CLI,
@@ -11,15 +11,18 @@ metrics written between them), wall-clock, and whether the runs' metrics and par
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_md  # noqa: E402
+
 import argparse
 import csv
 import json
 import subprocess
-import sys
 import tempfile
-from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
 
 
 def train(args: list[str], run_dir: Path) -> dict:
@@ -42,6 +45,7 @@ def tenth_of_the_run(overrides: list[str]) -> int:
 
 
 def main() -> None:
+    s = stamp()  # the code as it is when the run starts
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", default="bench_checkpoints")
@@ -62,7 +66,7 @@ def main() -> None:
     import jax
 
     lines = [f"# Checkpoint overhead: `{' '.join(opts.overrides)}`", "",
-             f"`python experiments/bench_checkpoints.py --out {opts.out} {' '.join(opts.overrides)}`; {opts.repeats} "
+             f"`python experiments/lab/bench_checkpoints.py --out {opts.out} {' '.join(opts.overrides)}`; {opts.repeats} "
              f"interleaved runs each, through the CLI; best of them. jax {jax.__version__}, "
              f"{__import__('datetime').date.today().isoformat()}.", "",
              "| | train s (best) | train s (all) | wall s (best) | overhead on train | numbers as with none |",
@@ -73,9 +77,7 @@ def main() -> None:
         same = all(s["result"] == reference[0]["result"] for s in runs)
         lines.append(f"| {name} | {best:.2f} | {all_runs} | {min(s['wall_time_s'] for s in runs):.2f} | "
                      f"{100 * (best / base - 1):+.1f}% | {'bit for bit' if same else 'DIFFER'} |")
-    out = HERE / "results" / f"{opts.out}.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_md(RESULTS / f"{opts.out}.md", "\n".join(lines), s)
 
 
 if __name__ == "__main__":

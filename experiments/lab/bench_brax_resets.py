@@ -1,7 +1,7 @@
 """Brax tasks: a rollout's reset states drawn per step against one pool per rollout (`Env.reset_pool`).
 
-    python experiments/bench_brax_resets.py            # brax/inverted_pendulum and brax/reacher, mjx
-    python experiments/bench_brax_resets.py --envs brax/inverted_pendulum --iterations 5
+    python experiments/lab/bench_brax_resets.py            # brax/inverted_pendulum and brax/reacher, mjx
+    python experiments/lab/bench_brax_resets.py --envs brax/inverted_pendulum --iterations 5
 
 For each task, PPO's iteration (rollout of `ppo.num_envs x ppo.num_steps` steps and the update) is
 compiled twice: with one fresh start state per env per step (the design of the small-state tasks:
@@ -13,12 +13,16 @@ memory for the program (`memory_analysis`), compile time, and the fastest of REP
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_json, write_md  # noqa: E402
+
 import argparse
 import dataclasses
 import datetime
-import json
 import time
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -27,7 +31,6 @@ from ahpso_jax import config, host_devices, training
 from ahpso_jax.algos import ppo
 from ahpso_jax.training import compiler_options
 
-RESULTS = Path(__file__).parent / "results"
 REPEATS = 3
 
 
@@ -62,6 +65,7 @@ def measure(name: str, pool: bool, iterations: int, args: list[str]) -> dict:
 
 
 def main():
+    s = stamp()  # the code as it is when the run starts
     parser = argparse.ArgumentParser()
     parser.add_argument("--envs", default="brax/inverted_pendulum,brax/reacher")
     parser.add_argument("--iterations", type=int, default=10)
@@ -73,18 +77,17 @@ def main():
             f"total_timesteps={a.iterations * a.num_envs * a.num_steps}"]
     rows = [measure(name, pool, a.iterations, args) for name in a.envs.split(",") for pool in (False, True)]
     meta = {"jax": jax.__version__, "device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
-            "command": "python experiments/bench_brax_resets.py " + " ".join(
+            "command": "python experiments/lab/bench_brax_resets.py " + " ".join(
                 f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items()), "ppo": args}
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_brax_resets.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    write_json(RESULTS / "bench_brax_resets.json", {"meta": meta, "rows": rows}, s)
     head = "| env | resets | one reset state | reset states drawn | XLA temp | compile | run | steps/s |\n|---|---|---|---|---|---|---|---|\n"
     body = "".join(f"| {r['env']} | {r['resets']} | {r['reset_state_bytes'] / 1024:.1f} KiB | "
                    f"{r['reset_bytes_drawn'] / 2**20:.2f} MiB | {r['temp_bytes'] / 2**20:.1f} MiB | {r['compile_s']} s | "
                    f"{r['run_s']} s | {r['steps_per_s']:,} |\n" for r in rows)
     text = (f"{meta['command']}\n\njax {meta['jax']}, {meta['device']}, {meta['date']}; PPO, {a.iterations} iterations "
             f"of {a.num_envs} envs x {a.num_steps} steps, fastest of {REPEATS} runs\n\n" + head + body)
-    (RESULTS / "bench_brax_resets.md").write_text(text)
-    print(text)
+    write_md(RESULTS / "bench_brax_resets.md", text, s)
 
 
 if __name__ == "__main__":

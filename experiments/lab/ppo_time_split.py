@@ -1,7 +1,7 @@
 """Where PPO's time goes on PureJaxRL's work (`preset=purejaxrl_cartpole`, 1 and 8 seeds): the
 minibatch updates against everything else (rollout, GAE, bookkeeping), and the update's FLOP rate.
 
-    python experiments/ppo_time_split.py            # ~2 minutes on 2 cores
+    python experiments/lab/ppo_time_split.py            # ~2 minutes on 2 cores
 
 The same config runs with 2, 4 and 8 update epochs, 100 iterations each (51,200 env steps a seed).
 Each program is compiled once, then the programs of a seed count run in turns, 30 times each (10 at
@@ -18,19 +18,22 @@ Prints a table and saves experiments/results/ppo_time_split.{json,md}.
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_json, write_md  # noqa: E402
+
 import json
 import platform
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import jax
 import numpy as np
 
 from ahpso_jax import config, host_devices, training
 
-RESULTS = Path(__file__).parent / "results"
 ITERATIONS = 100
 REPEATS = {1: 30, 8: 10}
 EPOCHS = (2, 4, 8)
@@ -95,6 +98,7 @@ def split_in_child(num_seeds: int) -> dict:
 
 
 def main() -> None:
+    s = stamp()  # the code as it is when the run starts
     if len(sys.argv) == 3 and sys.argv[1] == "--split":  # the child: set up the CPU, then measure
         host_devices.split_cpu(int(sys.argv[2]))
         print(json.dumps(split(int(sys.argv[2])), default=float))
@@ -103,7 +107,7 @@ def main() -> None:
            "jax": jax.__version__, "iterations": ITERATIONS, "splits": [split_in_child(n) for n in sorted(REPEATS)]}
     one, eight = out["splits"]
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "ppo_time_split.json").write_text(json.dumps(out, indent=2) + "\n")
+    write_json(RESULTS / "ppo_time_split.json", out, s)
     lines = [f"# Where PPO's time goes: PureJaxRL's work ({out['device']}, jax {out['jax']})", "",
              f"{ITERATIONS} iterations of 512 env steps a seed; the fastest of the interleaved runs (median in "
              "brackets); 1 seed on one device with a one-thread XLA pool, 8 seeds sharded over one device per core, "
@@ -124,8 +128,7 @@ def main() -> None:
     lines += [f"- 8 seeds / 1 seed: updates {eight['ms_per_epoch'] / one['ms_per_epoch']:.2f}x, the rest "
               f"{eight['ms_rest_of_iteration'] / one['ms_rest_of_iteration']:.2f}x", ""]
     md = "\n".join(lines)
-    (RESULTS / "ppo_time_split.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "ppo_time_split.md", md, s)
 
 
 if __name__ == "__main__":

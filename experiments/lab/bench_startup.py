@@ -1,6 +1,6 @@
 """What a user waits for: the main job's whole process, first run and again, and where its compile goes.
 
-    python experiments/bench_startup.py [--runs 3] [key=value ...]      # default: env=inverted_pendulum
+    python experiments/lab/bench_startup.py [--runs 3] [key=value ...]      # default: env=inverted_pendulum
 
 1. Whole process, through the CLI (`python -m ahpso_jax.train ...`, as `scripts/train.sh` runs it after
    set-up): `--runs` times with a fresh, empty compilation cache (a first run), and `--runs` times
@@ -16,17 +16,20 @@ Writes `results/bench_startup.md`.
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_md  # noqa: E402
+
 import argparse
 import datetime
 import json
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
-from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
 
 
 def cli_run(overrides: list[str], run_dir: Path, cache: Path | None) -> dict:
@@ -76,6 +79,7 @@ def profile(overrides: list[str]) -> list[tuple[str, float, float]]:
 
 
 def main() -> None:
+    s = stamp()  # the code as it is when the run starts
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("overrides", nargs="*", default=["env=inverted_pendulum"])
@@ -92,7 +96,7 @@ def main() -> None:
     rows = profile(opts.overrides)
     import jax
 
-    command = " ".join(["python experiments/bench_startup.py", f"--runs {opts.runs}"] + opts.overrides)
+    command = " ".join(["python experiments/lab/bench_startup.py", f"--runs {opts.runs}"] + opts.overrides)
     lines = [f"# Start-up: `{' '.join(opts.overrides)}`", "",
              f"`{command}`; jax {jax.__version__}, {datetime.date.today().isoformat()}. Whole process through the "
              f"CLI, median of {opts.runs} runs each, interleaved.", "",
@@ -104,9 +108,7 @@ def main() -> None:
     lines += ["", "The first compile, program by program (this process, no cache):", "",
               "| program | trace + lower s | compile s |", "|---|---|---|"]
     lines += [f"| {name} | {lower:.1f} | {compile_s:.1f} |" for name, lower, compile_s in rows]
-    out = HERE / "results" / "bench_startup.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_md(RESULTS / "bench_startup.md", "\n".join(lines), s)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """What a swarm phase costs, on a fresh actor and on a solved one, before and after early stopping.
 
-    cd experiments && python bench_hybrid.py        # ~10 minutes on 2 cores
+    python experiments/lab/bench_hybrid.py        # ~10 minutes on 2 cores
 
 For `cartpole` and `inverted_pendulum`, Table 1 settings (20 particles, 20
 iterations, 1 episode per fitness evaluation, episodes of up to 500 steps):
@@ -27,9 +27,13 @@ Prints and saves experiments/results/bench_hybrid.{json,md}.
 
 from __future__ import annotations
 
-import json
-import time
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_json, write_md  # noqa: E402
+
+import time
 
 from ahpso_jax import host_devices
 
@@ -42,7 +46,6 @@ from ahpso_jax import config, training  # noqa: E402
 from ahpso_jax.algos import hybrid  # noqa: E402
 from ahpso_jax.train import compiler_options  # noqa: E402
 
-RESULTS = Path(__file__).parent / "results"
 ENVS = ("cartpole", "inverted_pendulum")
 VARIANTS = {  # name: (overrides, chunk_steps; None = the env's, evaluation.CHUNK_STEPS_BY_ENV)
     "fixed": (["swarm.critic_update=false"], 500),
@@ -102,6 +105,7 @@ def measure(env_name, params, opt_state, overrides, chunk, num_seeds=1):
 
 
 def main():
+    s = stamp()  # the code as it is when the run starts
     results = {"device": jax.devices()[0].platform, "cores_as_devices": len(jax.devices()), "envs": {}}
     lines = [f"# A swarm phase's cost, Table 1 settings ({results['device']}, {len(jax.devices())} devices)", ""]
     for env_name in ENVS:
@@ -138,10 +142,9 @@ def main():
             lines.append(f"| {name} | {r['fresh']['s']:.3f} | {r['solved']['s']:.3f} | {r['solved']['s'] / 8:.3f} |")
         lines.append("")
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_hybrid.json").write_text(json.dumps(results, indent=2) + "\n")
+    write_json(RESULTS / "bench_hybrid.json", results, s)
     md = "\n".join(lines)
-    (RESULTS / "bench_hybrid.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "bench_hybrid.md", md, s)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """DDPG's exploration on CartPole, tuned on seeds apart from the evaluation seeds.
 
-    python experiments/tune_ddpg_cartpole.py
+    python experiments/lab/tune_ddpg_cartpole.py
 
 Seeds 100-107 (the benchmarks evaluate seeds 0-7), PPO's cartpole budget
 (150k env steps), `ddpg.*` defaults otherwise. For each setting: the final
@@ -14,8 +14,13 @@ chosen setting.
 
 from __future__ import annotations
 
-import time
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_md  # noqa: E402
+
+import time
 
 from ahpso_jax import host_devices
 
@@ -27,7 +32,6 @@ import numpy as np  # noqa: E402
 from ahpso_jax import config, training  # noqa: E402
 from ahpso_jax.train import compiler_options  # noqa: E402
 
-RESULTS = Path(__file__).parent / "results"
 PENDULUM = ["ddpg.actor_lr=3e-3", "ddpg.critic_lr=3e-3", "ddpg.tau=0.02"]  # the schema's defaults
 SETTINGS = {  # each overrides configs/cartpole.yaml's ddpg keys back to the pendulum's, then changes one thing
     "noise 0.1 (the pendulum's settings)": PENDULUM + ["ddpg.noise=0.1", "ddpg.random_action_prob=0"],
@@ -46,6 +50,7 @@ SEEDS = 8  # seeds 100..107
 
 
 def main():
+    s = stamp()  # the code as it is when the run starts
     lines = [f"# DDPG on cartpole: exploration settings, seeds 100-{99 + SEEDS}, 150k env steps each", "",
              f"| setting | final return, mean (min) of {SEEDS} | stored actions with abs(a) > 0.9 | train s ({SEEDS} seeds) |",
              "|---|---|---|---|"]
@@ -67,8 +72,7 @@ def main():
     lines += ["", f"Rule: the highest mean final return over the tuning seeds. Chosen: {max(means, key=means.get)}."]
     md = "\n".join(lines) + "\n"
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "tune_ddpg_cartpole.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "tune_ddpg_cartpole.md", md, s)
 
 
 if __name__ == "__main__":

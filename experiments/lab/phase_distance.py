@@ -1,6 +1,6 @@
 """How far does a swarm phase move the actor, and is it searching or drifting at the speed limit?
 
-    python experiments/phase_distance.py [--phases 32]
+    python experiments/lab/phase_distance.py [--phases 32]
 
 Trains PPO on cartpole (defaults, 1 seed) to get a learnt actor and takes a
 fresh one too. From each, runs `--phases` hybrid swarm phases (Table 1,
@@ -14,8 +14,13 @@ explains why Adam's moments are kept.
 
 from __future__ import annotations
 
-import argparse
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_md  # noqa: E402
+
+import argparse
 
 from ahpso_jax import host_devices
 
@@ -29,10 +34,10 @@ from jax.flatten_util import ravel_pytree  # noqa: E402
 from ahpso_jax import config, training  # noqa: E402
 from ahpso_jax.algos import hybrid, networks  # noqa: E402
 
-RESULTS = Path(__file__).parent / "results"
 
 
 def main():
+    s = stamp()  # the code as it is when the run starts
     ap = argparse.ArgumentParser()
     ap.add_argument("--phases", type=int, default=32)
     args = ap.parse_args()
@@ -69,8 +74,7 @@ def main():
               f"{hcfg.swarm.iterations} x v_max = {hcfg.swarm.iterations * hcfg.swarm.v_max:g} in a phase."]
     md = "\n".join(lines) + "\n"
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "phase_distance.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "phase_distance.md", md, s)
 
 
 if __name__ == "__main__":

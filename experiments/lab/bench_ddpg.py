@@ -1,6 +1,6 @@
 """DDPG beside PPO at equal budgets: env steps and wall-clock to the thresholds, 1 and 8 seeds.
 
-    cd experiments && python bench_ddpg.py        # ~4 minutes on 2 cores
+    python experiments/lab/bench_ddpg.py        # ~4 minutes on 2 cores
 
 Both algorithms get the same env steps per seed on each env: PPO's default
 budget (cartpole 150k, inverted_pendulum 300k), `ddpg.*` defaults (on cartpole
@@ -17,15 +17,18 @@ experiments/results/bench_ddpg.{json,md}.
 
 from __future__ import annotations
 
-import json
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, stamp, write_json, write_md  # noqa: E402
+
 
 import numpy as np
 
 from ahpso_jax.run.run_dir import forward_fill
 from bench_ppo import first_pass, time_training
 
-RESULTS = Path(__file__).parent / "results"
 RUNS = [("inverted_pendulum", 450, 300_000), ("cartpole", 475, 150_000)]  # (env, threshold, env steps per seed)
 SEEDS = (1, 8)
 
@@ -39,6 +42,7 @@ def return_at(result: dict, seconds: float) -> float:
 
 
 def main():
+    s = stamp()  # the code as it is when the run starts
     rows = []
     for env, threshold, budget in RUNS:
         for seeds in SEEDS:
@@ -54,7 +58,7 @@ def main():
                              "final_return": res["final_return"]})
                 print(rows[-1], flush=True)
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_ddpg.json").write_text(json.dumps(rows, indent=2) + "\n")
+    write_json(RESULTS / "bench_ddpg.json", {"rows": rows}, s)
     fmt = lambda x: "not reached" if x is None else (f"{x:,.0f}" if x >= 100 else f"{x:.2f}")
     lines = ["# DDPG beside PPO at equal env steps (mean training return across seeds; time = training seconds "
              "after compile)", "",
@@ -67,8 +71,7 @@ def main():
                      f"{fmt(r['env_steps_to_threshold'])} | {fmt(r['train_s_to_threshold'])} | "
                      f"{r['return_at_ppo_wall_clock']:.0f} | {r['train_s']:.1f} | {fr} |")
     md = "\n".join(lines) + "\n"
-    (RESULTS / "bench_ddpg.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "bench_ddpg.md", md, s)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,14 @@
-"""What produced a result: the stamp every file under `experiments/results/` carries.
+"""What every script under `experiments/` shares: where results go, the stamp each file there
+carries, and writing a result (stamped) while printing it.
 
 `stamp()` gives the commit (and whether the work tree had uncommitted changes), the command,
 the jax version, the device (JAX's backend, the CPU's model and its widest vector instruction
 set, since XLA's CPU code and so the floats differ between AVX2 and AVX-512), the core count
-and the date. `stamp_lines` writes it as the first lines of a Markdown file; a JSON or CSV
-result keeps it under the key "stamp". Importing this module changes nothing (no CPU split).
+and the date. Take it when the run starts (the code that ran is the code at the start). It
+opens a Markdown file (`write_md`), is the key "stamp" of a JSON file (`write_json`), the first
+line of a CSV (`write_csv`) and the text chunk of a PNG (`png_metadata`). Importing this module
+changes nothing (no CPU split). The scripts under `experiments/lab/` put `experiments/` on
+`sys.path` to import it.
 """
 
 from __future__ import annotations
@@ -65,6 +69,19 @@ def stamp_lines(s: dict) -> str:
     tree = "+uncommitted changes" if s["dirty"] else ""
     return (f"> stamp: {s['date']} | commit {s['commit'][:12]}{tree} | jax {s['jax']} | {s['device']}, "
             f"{s['cores']} cores | `{s['command']}`\n\n")
+
+
+def write_md(path: Path, text: str, s: dict) -> None:
+    """Write a Markdown result, its stamp first, and print it."""
+    Path(path).write_text(stamp_lines(s) + text.rstrip("\n") + "\n")
+    print(text)
+
+
+def write_json(path: Path, data: dict, s: dict) -> None:
+    """Write a JSON result: `data`'s keys after "stamp"."""
+    import json
+
+    Path(path).write_text(json.dumps({"stamp": s, **data}, indent=2, default=float) + "\n")
 
 
 def write_csv(path: Path, header: list[str], rows, s: dict) -> None:

@@ -1,6 +1,6 @@
 """Does a default-configured swarm search, or fly apart? (docs/ahpso.md, "Divergence")
 
-    python experiments/swarm_divergence.py [--seeds 5] [--iterations 1000]
+    python experiments/lab/swarm_divergence.py [--seeds 5] [--iterations 1000]
 
 30-D Rastrigin from x0 = 3 (every coordinate: a local minimum, f = 270), no
 bounds, `init_scale` 1: the optimisers' own defaults otherwise. For AHPSO as
@@ -13,8 +13,13 @@ table and saves experiments/results/swarm_divergence.{md,png}.
 
 from __future__ import annotations
 
-import argparse
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
+from common import RESULTS, png_metadata, stamp, write_md  # noqa: E402
+
+import argparse
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +29,6 @@ from ahpso_jax.swarm import AHPSOConfig, PSOConfig, ahpso, pso
 from ahpso_jax.swarm.state import tell
 from ahpso_jax.kernels.trig import cos_2pi
 
-RESULTS = Path(__file__).parent / "results"
 DIM, START = 30, 3.0
 
 
@@ -68,6 +72,7 @@ def track(cfg, seeds: int):
 
 
 def main():
+    s = stamp()  # the code as it is when the run starts
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--iterations", type=int, default=1000)
@@ -88,8 +93,7 @@ def main():
         "| optimiser | median distance from x0, first | last | median abs(v), last | distance > 1000x the first at | "
         "seeds that improve on x0 | best fitness, median [min, max] |", "|---|---|---|---|---|---|---|", *rows]) + "\n"
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "swarm_divergence.md").write_text(md)
-    print(md)
+    write_md(RESULTS / "swarm_divergence.md", md, s)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -102,7 +106,7 @@ def main():
     axes[0].legend(fontsize=8)
     fig.suptitle("30-D Rastrigin from x0 = 3, no bounds (median over seeds)")
     fig.tight_layout()
-    fig.savefig(RESULTS / "swarm_divergence.png", dpi=80)
+    fig.savefig(RESULTS / "swarm_divergence.png", dpi=80, metadata=png_metadata(s))
 
 
 if __name__ == "__main__":
