@@ -36,6 +36,9 @@ def test_reset_step_vmap_and_time_limit(name):
     assert bool(last.truncated.all()) and not bool(last.terminated.any())
     np.testing.assert_array_equal(last.episode_length, 7)
     np.testing.assert_allclose(last.episode_return, 7.0)
+    # each built-in task pays at most 1 a step: its declared maximum (the hybrid's exact stop) is reached here
+    assert env.max_step_reward == 1.0 and env.max_return == 7.0
+    assert all(float(o.reward.max()) <= env.max_step_reward for o in outs)
     # auto-reset: counters restart and the next observation is a fresh reset, not final_obs
     np.testing.assert_array_equal(state.episode_length, 0)
     assert not np.allclose(state.obs, last.final_obs)

@@ -380,16 +380,17 @@ def test_a_stopped_phase_is_the_full_phase_cut_short(rule):
     assert float(stopped.swarm.gbest_fitness) == g[k]
 
 
-@pytest.mark.parametrize("env_name,seeds", [("cartpole", 2), ("inverted_pendulum", 1)])
+@pytest.mark.parametrize("seeds", [1, 2])
 @pytest.mark.slow
-def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps(env_name, seeds):
+def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps(seeds):
     """A phase stops once gbest scores the task's maximum return (`Env.max_return`): the whole run's
     metrics are the full phases' bit for bit (the same task with no declared maximum), but the
     swarm's step counts (fewer) and its mutation count (the skipped moves draw none). One seed runs
-    the stop as a real branch; two, vmapped, as a select."""
+    the stop as a real branch; two, vmapped, as a select. The argument holds on any task whose
+    declared maximum bounds its returns (each built-in task's is checked in test_envs.py)."""
     import dataclasses
 
-    cfg = config.load(TINY + ["algo=ahpso_ppo", f"env={env_name}", f"num_seeds={seeds}", "max_episode_steps=100",
+    cfg = config.load(TINY + ["algo=ahpso_ppo", f"num_seeds={seeds}", "max_episode_steps=100",
                               "swarm.iterations=4", "total_timesteps=10240"])
     env = training.make_env(cfg)
     assert env.max_return == 100.0
