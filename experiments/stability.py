@@ -14,7 +14,14 @@ for the hybrids so a seed reruns alone to the same run):
   (`swarm.bounded_mutation=false`);
 - `ahpso_ppo:no_critic`: no critic update from the phase;
 - `ahpso_ppo:verified`: gbest adopted only if it beats the PPO actor on 10 fresh episodes;
-- `ahpso_ppo:stochastic`: fitness from the sampling policy (`swarm.deterministic=false`).
+- `ahpso_ppo:stochastic`: fitness from the sampling policy (`swarm.deterministic=false`);
+- `ahpso_ppo:episodes4`: fitness from 4 episodes, not 1 (`swarm.episodes=4`): no gbest chosen
+  on one lucky start state;
+- `ahpso_ppo:critic_episodes16`: the critic's step after each phase on 16 fresh episodes, not 4.
+
+The last three are candidate fixes for the hybrid's falls after solving, each a rule Algorithm 1
+leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
+`ahpso_ppo:episodes4,ahpso_ppo:critic_episodes16 --out results/stability_candidates`).
 
 For each seed it reports, over the PPO iterations after the seed's *own* first solve (its first
 training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
@@ -55,6 +62,8 @@ RUNS = {
     "ahpso_ppo:no_critic": HYBRID + ["swarm.critic_update=false"],
     "ahpso_ppo:verified": HYBRID + ["swarm.accept=verified"],
     "ahpso_ppo:stochastic": HYBRID + ["swarm.deterministic=false"],
+    "ahpso_ppo:episodes4": HYBRID + ["swarm.episodes=4"],
+    "ahpso_ppo:critic_episodes16": HYBRID + ["swarm.critic_episodes=16"],
 }
 QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2"]
