@@ -172,6 +172,61 @@ def make_critic_update(critic, ppo_cfg):
     return optimizer, update
 
 
+def play(evaluate, positions, unravel, fixed, key, num_episodes: int):
+    """Every particle's episodes from the same start states (common random numbers):
+    (Evaluation [P, ...], real env steps, simulated steps)."""
+    params = jax.vmap(lambda x: join_fixed(unravel(x), fixed))(positions)
+    ev = jax.vmap(lambda p: evaluate(p, key, num_episodes))(params)
+    # the particles' loops run side by side until the last one stops: that is what is computed
+    return ev, ev.lengths.sum(), ev.simulated_steps.max() * positions.shape[0]
+
+
+def stop_rule(max_return: float | None, stop_at_return: float | None, patience: int | None):
+    """The phase's stop rule for `swarm.run`, checked before each move (None: the phase runs whole).
+    It stops once gbest's return reaches the task's maximum (`Env.max_return`, where the env
+    declares one; exact: gbest changes only on a strictly better fitness, so no later move can
+    change what the phase adopts), or by the budgets `swarm.stop_at_return` and `swarm.patience`
+    (evaluations in a row without a gbest improvement; not exact)."""
+    caps = [r for r in (max_return, stop_at_return) if r is not None]
+    cap = min(caps) if caps else None
+    if cap is None and patience is None:
+        return None
+
+    def stop(state: swarm.SwarmState):
+        rules = []
+        if cap is not None:
+            rules.append(-state.gbest_fitness >= cap)
+        if patience is not None:
+            rules.append(state.since_improved >= patience)
+        return functools.reduce(jnp.logical_or, rules)
+
+    return stop
+
+
+def search(evaluate_fitness, x0, unravel, fixed, key, swarm_cfg, episodes: int, stop):
+    """Eq 6-21 from x0 (Algorithm 1's "for t <- 1 to T", `swarm.run_population`): the start is
+    evaluated, then each move, the last one included, until `stop` holds; a stopped phase is the
+    full phase cut short. Fitness f = -(mean return of the particle's `episodes` episodes).
+    Returns (final state, history [iterations + 1], row 0 the start, with each evaluation's env
+    steps)."""
+
+    def fitness(k_eval, positions):
+        ev, real, simulated = play(evaluate_fitness, positions, unravel, fixed, k_eval, episodes)
+        return -ev.returns.mean(axis=1), {"env_steps": real, "env_steps_simulated": simulated}
+
+    return swarm.run_population(fitness, x0, key, swarm_cfg, stop)
+
+
+def verify(evaluate_fitness, gbest, x0, unravel, fixed, key, episodes: int):
+    """`swarm.accept=verified`: gbest and the PPO actor `x0` on the same `episodes` fresh start
+    states; gbest is adopted only if its mean return there is strictly higher. Returns (accepted,
+    the adopted position, gbest's gain over x0 there, real env steps, simulated steps)."""
+    ev, real, simulated = play(evaluate_fitness, jnp.stack([gbest, x0]), unravel, fixed, key, episodes)
+    returns = ev.returns.mean(axis=1)
+    accepted = returns[0] > returns[1]
+    return accepted, jnp.where(accepted, gbest, x0), returns[0] - returns[1], real, simulated
+
+
 def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = None):
     """Returns (init, cycle, phase).
 
@@ -194,9 +249,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     swarm_on = s.iterations > 0
     reuse = s.reuse == "ppo_batch"
     fresh_episodes = s.critic_update or reuse  # the adopted actor's fresh episodes are played
-    # a phase stops at the first of: the task's maximum return (exact), the user's stop_at_return
-    caps = [r for r in (env.max_return, s.stop_at_return) if r is not None]
-    stop_at_return = min(caps) if caps else None
+    stop = stop_rule(env.max_return, s.stop_at_return, s.patience)
     nothing_to_reuse = no_episodes(env, s.critic_episodes) if reuse else None  # the first cycle's, a skipped phase's
 
     def init(key) -> HybridState:
@@ -205,54 +258,19 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                            critic_optimizer.init(ppo_state.params["critic"]),
                            nothing_to_reuse)
 
-    def play(evaluate, positions, unravel, fixed, key, num_episodes):
-        """Every particle's episodes from the same start states: (Evaluation [P, ...], real, simulated steps)."""
-        params = jax.vmap(lambda x: join_fixed(unravel(x), fixed))(positions)
-        ev = jax.vmap(lambda p: evaluate(p, key, num_episodes))(params)
-        # the particles' loops run side by side until the last one stops: that is what is computed
-        return ev, ev.lengths.sum(), ev.simulated_steps.max() * positions.shape[0]
-
-    def stop(state: swarm.SwarmState):
-        """The phase's stop rule, checked before each move: gbest's return reaches the task's maximum
-        (`env.max_return`, where the env declares one; exact: gbest changes only on a strictly
-        better fitness, so no later move can change what the phase adopts), or the budgets
-        `swarm.stop_at_return` and `swarm.patience` (not exact)."""
-        rules = []
-        if stop_at_return is not None:
-            rules.append(-state.gbest_fitness >= stop_at_return)
-        if s.patience is not None:
-            rules.append(state.since_improved >= s.patience)
-        return functools.reduce(jnp.logical_or, rules)
-
-    def search(x0, unravel, fixed, key):
-        """Eq 6-21 from x0 (Algorithm 1's inner loop, `swarm.run_population`): the start is
-        evaluated, then each of the `swarm.iterations` moves, the last one included, until the stop
-        rule holds; a stopped phase is the full phase cut short. Returns (final state, history
-        [iterations + 1], row 0 the start, with each evaluation's env steps)."""
-
-        def fitness(k_eval, positions):  # f = -(mean return of the particle's episodes)
-            ev, real, simulated = play(evaluate_fitness, positions, unravel, fixed, k_eval, s.episodes)
-            return -ev.returns.mean(axis=1), {"env_steps": real, "env_steps_simulated": simulated}
-
-        has_stop = stop_at_return is not None or s.patience is not None
-        return swarm.run_population(fitness, x0, key, swarm_cfg, stop if has_stop else None)
-
     def phase(params, critic_opt_state, key, critic_lr) -> Phase:
         # Algorithm 1: "Assigning PPO network parameters to particles" (x0; particle 0 is it exactly)
         swarmed, fixed = split_fixed(params["actor"])
         x0, unravel = ravel_pytree(swarmed)
         k_search, k_verify, k_critic = jax.random.split(key, 3)
-        final, history = search(x0, unravel, fixed, k_search)  # Algorithm 1: "for t <- 1 to T do ... end"
+        # Algorithm 1: "for t <- 1 to T do ... end"
+        final, history = search(evaluate_fitness, x0, unravel, fixed, k_search, swarm_cfg, s.episodes, stop)
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
         real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
         nan = jnp.float32(jnp.nan)
-        if verified:  # gbest (row 0) and the PPO actor (row 1) on the same fresh start states
-            ev, real_v, simulated_v = play(evaluate_fitness, jnp.stack([final.gbest, x0]), unravel, fixed,
-                                           k_verify, s.accept_episodes)
-            returns = ev.returns.mean(axis=1)
-            accepted = returns[0] > returns[1]
-            x_new = jnp.where(accepted, final.gbest, x0)
-            verified_gain = returns[0] - returns[1]
+        if verified:
+            accepted, x_new, verified_gain, real_v, simulated_v = verify(
+                evaluate_fitness, final.gbest, x0, unravel, fixed, k_verify, s.accept_episodes)
             real, simulated = real + real_v, simulated + simulated_v
         else:
             accepted, x_new, verified_gain = jnp.bool_(True), final.gbest, nan
