@@ -80,6 +80,28 @@ class Trainer(NamedTuple):
     traces: list  # one entry appended each time `train` or `run_chunk` is traced (compile-once check)
 
 
+class Plan(NamedTuple):
+    """A run's sizes, from its config alone (no env is built, nothing is compiled): what
+    `make_train` builds its program to."""
+
+    num_iterations: int  # PPO iterations, rounded down to whole segments
+    steps_per_iteration: int  # env steps of one PPO rollout, per seed row
+    iterations_per_segment: int  # 1 (ppo, ddpg) or swarm.interval (ahpso_ppo: a segment is a cycle)
+    num_segments: int  # the outer scan's steps
+    eval_segments: int  # segments between evaluations during training (eval_every); 0: none
+    segments_per_chunk: int  # the most segments one call of the chunk program runs
+    num_rows: int  # seeds x sweep settings
+
+
+def plan(cfg) -> Plan:
+    """The sizes of `cfg`'s run (`Plan`)."""
+    n_iterations, steps = sizes(cfg)
+    per_segment = registry.get(cfg.algo).iterations_per_segment(cfg)
+    n_segments = n_iterations // per_segment
+    return Plan(n_iterations, steps, per_segment, n_segments, cfg.eval_every // per_segment,
+                segments_per_chunk(n_segments), cfg.num_seeds * sweep_lib.num_settings(cfg))
+
+
 def sizes(cfg) -> tuple[int, int]:
     """(PPO iterations, env steps per PPO iteration per seed) of a run.
 
@@ -197,9 +219,7 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
     env = make_env(cfg) if env is None else envs.as_env(env)
     algo = registry.get(cfg.algo)
     actor = algo.make_actor(env, cfg)
-    n_iterations, steps_per_iteration = sizes(cfg)
-    per_segment = algo.iterations_per_segment(cfg)
-    n_segments = n_iterations // per_segment
+    n_iterations, steps_per_iteration, per_segment, n_segments, eval_segments, chunk_segments, num_rows = plan(cfg)
     own = algo.make(env, cfg, n_iterations)
     params_of = own.params_of
     sweep_values = sweep_lib.row_values(cfg)  # {key: [rows]}; {} without a sweep
@@ -208,10 +228,7 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         """The algorithm with one row's swept values in place of cfg's (cfg's own without a sweep)."""
         return algo.make(env, sweep_lib.view(cfg, values), n_iterations) if values else own
 
-    eval_segments = cfg.eval_every // per_segment  # 0: no evaluations during training
-    chunk_segments = segments_per_chunk(n_segments)
     evaluate = make_evaluate(env, actor, deterministic=True)
-    num_rows = cfg.num_seeds * sweep_lib.num_settings(cfg)
     mesh = seed_mesh(num_rows)
     wiring = device_wiring(mesh)
     num_local = num_rows if mesh is None else num_rows // mesh.size  # rows (seeds) per device

@@ -23,6 +23,18 @@ def run_tiny(*overrides):
 
 
 @pytest.mark.slow
+def test_the_plan_of_a_run_is_its_sizes_without_a_compile():
+    """`training.plan`: iterations rounded down to whole cycles, evaluations per segment, the chunk
+    length and the rows of a sweep, from the config alone."""
+    cfg = config.load(["algo=ahpso_ppo", "total_timesteps=10000", "ppo.num_envs=4", "ppo.num_steps=128",
+                       "swarm.interval=5", "eval_every=10", "num_seeds=2", "sweep.ppo.lr=[1e-4,3e-4,1e-3]"])
+    # 10000 // 512 = 19 iterations, rounded down to 3 cycles of 5; one chunk holds ceil(3 / 16) = 1
+    assert training.plan(cfg) == training.Plan(num_iterations=15, steps_per_iteration=512, iterations_per_segment=5,
+                                               num_segments=3, eval_segments=2, segments_per_chunk=1, num_rows=6)
+    ppo = training.plan(config.load(["algo=ppo", "total_timesteps=100000", "ppo.num_envs=4", "ppo.num_steps=128"]))
+    assert (ppo.num_iterations, ppo.num_segments, ppo.segments_per_chunk, ppo.num_rows) == (195, 195, 13, 1)
+
+
 def test_same_seed_same_metrics_different_seed_different():
     _, (_, m_a, r_a), again = run_tiny("seed=3")
     _, (_, m_b, r_b), _ = run_tiny("seed=3")
