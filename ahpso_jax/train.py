@@ -32,6 +32,7 @@ from ahpso_jax.run import distributed
 from ahpso_jax import config as config_lib
 from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.run import run_dir as run_dir_lib
+from ahpso_jax.run import sinks
 from ahpso_jax.run.history import History
 from ahpso_jax.run.progress import Progress
 from ahpso_jax.training import compiler_options, make_train, seed_keys
@@ -197,18 +198,17 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
                 print(f"resuming {run_dir} at segment {segments_done} of {n_segments}", file=sys.stderr)
             else:  # the others keep no metrics of the chunks before: only the count matters to them
                 history.segments_done = segments_done
-    metrics_csv = run_dir / "metrics.csv" if main else None
     if history.iterations_done and main:  # the checkpoint's rows, and none after it (the first chunk writes anew)
         metrics, shared = history.columns()
-        run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, swept=swept)
-    log = None
-    if cfg.logger == "tensorboard" and main:
-        from ahpso_jax.run.live_log import TensorBoardLog
-
-        log = TensorBoardLog(run_dir, history.iterations_done)
-
+        run_dir_lib.write_metrics_csv(run_dir / "metrics.csv", metrics, seeds, shared, swept=swept)
     progress.begin(n_segments, unit=registry.get(cfg.algo).unit, done=history.segments_done,
                    elapsed=history.elapsed())
+    # what a user watches and reads while the run goes (process 0's files)
+    watched = [sinks.ProgressSink(progress)]
+    if main:
+        watched.append(sinks.CsvSink(run_dir / "metrics.csv", seeds, swept))
+        if cfg.logger == "tensorboard":
+            watched.append(sinks.TensorBoardSink(run_dir, history.iterations_done))
     t_resumed, elapsed_before = time.perf_counter(), history.elapsed()
     calls = Calls(trainer.segments_per_chunk, n_segments, cfg.checkpoint_every if checkpointing else 0, t_resumed)
     diverged = False  # warned once a run
@@ -225,14 +225,9 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
                 calls.took(count, now - t_chunk)
                 history.segment_times[history.segments_done + count - 1] = elapsed_before + now - t_resumed
                 first, last = history.add(chunk_metrics, count)
-                metrics, shared = history.columns()
-                progress(history.segments_done - 1, metrics["return_mean"][last - 1],
-                         float(shared["env_steps"][last - 1].sum()))
-                if main:
-                    run_dir_lib.write_metrics_csv(metrics_csv, metrics, seeds, shared, first, last, swept=swept)
-                if log is not None:
-                    steps = float(np.sum(shared["env_steps"][last - 1] - (shared["env_steps"][first - 1] if first else 0)))
-                    log.write(metrics, shared, first, last, steps / max(now - t_chunk, 1e-9))
+                chunk = sinks.Chunk(*history.columns(), first, last, history.segments_done, now - t_chunk)
+                for sink in watched:
+                    sink.write(chunk)
                 _check_finite(history, first, last, distributed.gather(trainer.params_of(carry.state)), run_dir)
                 if not diverged and main:
                     diverged = _warn_divergence(history, first, last)
@@ -245,9 +240,8 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
                     raise Interrupted(f"Ctrl-C after segment {history.segments_done} of {n_segments}")
         final_returns = np.asarray(distributed.gather(finish(carry, keys)))
     finally:
-        progress.end()  # stops the watchdog thread too
-        if log is not None:
-            log.close()
+        for sink in watched:
+            sink.close()
         if checkpoints is not None:
             checkpoints.close()
     train_time = elapsed_before + time.perf_counter() - t_resumed
