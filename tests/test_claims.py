@@ -70,8 +70,9 @@ def confirm():
 
 
 @functools.cache
-def stability():
-    return table(RESULTS / "stability_inverted_pendulum.csv")
+def stability(study: str = "."):
+    """The stability study's per-seed file: the main one, or `study`'s folder (stability_candidates)."""
+    return table(RESULTS / study / "stability_inverted_pendulum.csv")
 
 
 @functools.cache
@@ -86,17 +87,17 @@ def stability_curves() -> dict:
     return {k: forward_fill(np.array([v[s] for s in sorted(v)]).T) for k, v in runs.items()}
 
 
-def fell(run: str) -> str:
-    f = stability()[run]["fell"]
+def fell(run: str, study: str = ".") -> str:
+    f = stability(study)[run]["fell"]
     return f"{int(np.nansum(f))} of {int(np.isfinite(f).sum())}"
 
 
-def stability_row(run: str) -> str:
-    """A row of results.md's stability table, from the per-seed file."""
-    x, ppo = stability()[run], stability()["ppo"]
+def stability_row(run: str, study: str = ".") -> str:
+    """A row of results.md's stability tables, from the per-seed file."""
+    x, ppo = stability(study)[run], stability(study)["ppo"]
     point, low, high = stats.iqm_ci(x["share_below"][np.isfinite(x["share_below"])])
     versus = "" if run == "ppo" else paired(-x["share_below"], -ppo["share_below"])
-    return (f"{fell(run)} | {point:.2f} [{low:.2f}, {high:.2f}] | {np.nanmax(x['longest_dip']):.0f} | "
+    return (f"{fell(run, study)} | {point:.2f} [{low:.2f}, {high:.2f}] | {np.nanmax(x['longest_dip']):.0f} | "
             f"{np.nanmin(x['lowest']):.0f} | {versus} |")
 
 
@@ -184,8 +185,19 @@ CLAIMS = [
     ("stability: no critic", "docs/results.md", lambda: "| ahpso_ppo:no_critic | " + stability_row("ahpso_ppo:no_critic")),
     ("stability: verified", "docs/results.md", lambda: "| ahpso_ppo:verified | " + stability_row("ahpso_ppo:verified")),
     ("stability: the falls are early", "docs/results.md", first_solves),
+    *((f"stability: candidate {run}", "docs/results.md",
+       functools.partial(lambda run: f"| {run} | " + stability_row(run, "stability_candidates"), run))
+      for run in ("ahpso_ppo:stochastic", "ahpso_ppo:episodes4", "ahpso_ppo:critic_episodes16")),
     ("stability: from iteration 60 on", "docs/results.md", late_falls),
 ]
+
+
+def test_the_candidate_study_reran_ppo_and_the_hybrid_to_the_same_numbers():
+    """The candidates' study (a later commit, the same seeds and configs) gives PPO's and the
+    shipped hybrid's per-seed numbers of the main stability study, bit for bit."""
+    for run in ("ppo", "ahpso_ppo"):
+        for key, value in stability()[run].items():
+            np.testing.assert_array_equal(stability("stability_candidates")[run][key], value, err_msg=f"{run} {key}")
 
 
 def test_verified_acceptance_changed_no_seeds_curve():
