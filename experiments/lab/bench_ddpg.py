@@ -23,7 +23,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments/: common.py, bench_ppo.py
 from common import RESULTS, stamp, write_json, write_md  # noqa: E402
 
-
 import numpy as np
 
 from ahpso_jax.run.run_dir import forward_fill

@@ -32,7 +32,6 @@ from ahpso_jax import config, training  # noqa: E402
 from bench_ppo import PUREJAXRL_CARTPOLE  # noqa: E402
 
 
-
 def timed(num_seeds: int, shard: bool) -> tuple[float, np.ndarray]:
     cfg = config.load(["algo=ppo", "env=cartpole", f"num_seeds={num_seeds}", "progress=false"] + PUREJAXRL_CARTPOLE)
     trainer = training.make_train(cfg)

@@ -35,7 +35,6 @@ from ahpso_jax import config, training  # noqa: E402
 from ahpso_jax.algos import hybrid, networks  # noqa: E402
 
 
-
 def main():
     s = stamp()  # the code as it is when the run starts
     ap = argparse.ArgumentParser()
