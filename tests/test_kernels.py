@@ -80,16 +80,18 @@ def test_no_cpu_form_is_traced_for_another_backend():
 
 @pytest.mark.slow
 def test_the_swarm_optimises_with_the_plain_random_numbers():
-    """Built for a GPU, the swarm draws with `jax.random` and `jnp.tan`: it still minimises, and
-    its draws are other numbers than Philox's."""
+    """Built for a GPU, the swarm draws with `jax.random` and `jnp.tan`: it still minimises (the
+    median of 16 swarms, bounded as docs/swarm.md advises: measured 0.05 against a start of 8, its
+    worst swarm 0.10; Philox's median 0.045), and its draws are other numbers than Philox's."""
     sphere = lambda x: jnp.sum((x - 1.0) ** 2)
     x0 = jnp.zeros(8)
+    cfg = swarm.AHPSOConfig(iterations=60, v_max=0.5)
     with kernels.forced("gpu"):
-        best, _, history = jax.jit(lambda k: swarm.minimize(sphere, x0, k, swarm.AHPSOConfig(iterations=60)))(
-            jax.random.PRNGKey(0))
+        best = jax.jit(jax.vmap(lambda k: sphere(swarm.minimize(sphere, x0, k, cfg)[0])))(
+            jax.random.split(jax.random.PRNGKey(0), 16))
         words = jax.jit(lambda k: kernels.random_words(k, (4,), stream=0))(jax.random.PRNGKey(0))
         u = jax.jit(kernels.standard_cauchy)(jnp.linspace(0.0, 1.0 - 2.0**-23, 101))
-    assert float(sphere(best)) < 0.05 * float(sphere(x0))
+    assert float(np.median(np.asarray(best))) < 0.02 * float(sphere(x0))
     assert np.isfinite(np.asarray(u)).all() and abs(float(u[50])) < 1e-3
     philox = jax.jit(lambda k: kernels.random_words(k, (4,), stream=0))(jax.random.PRNGKey(0))
     assert not np.array_equal(np.asarray(words[0]), np.asarray(philox[0]))
