@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
-import json
 import shutil
 import sys
 import tempfile
@@ -42,7 +41,7 @@ from ahpso_jax.algos.hybrid import split_fixed
 from ahpso_jax.run import run_dir as run_dir_lib
 from ahpso_jax.run.run_dir import forward_fill
 from ahpso_jax.train import run
-from common import RESULTS, stamp, stamp_lines
+from common import RESULTS, stamp, stamp_lines, write_csv
 
 PHASES = 2  # swarm phases in the phase-cost run
 
@@ -166,14 +165,10 @@ def write(out: Path, results: dict, seeds: int, window: int, command: str, st: d
                      f"| {h['real_per_phase'] / h['ppo_iteration_steps']:.1f}x |")
     text = "\n".join(lines) + "\n"
     out.with_suffix(".md").write_text(stamp_lines(st) + text)
-    with open(out.with_suffix(".csv"), "w", newline="") as f:
-        f.write(f"# stamp: {json.dumps(st)}\n")  # common.write_csv's first line
-        w = csv.writer(f)
-        keys = list(next(iter(results.values()))["ppo"]["per_seed"])
-        w.writerow(["task", "seed"] + keys)
-        for env, r in results.items():
-            for s in range(seeds):
-                w.writerow([env, s] + [float(r["ppo"]["per_seed"][k][s]) for k in keys])
+    keys = list(next(iter(results.values()))["ppo"]["per_seed"])
+    write_csv(out.with_suffix(".csv"), ["task", "seed"] + keys,
+              ([env, s] + [float(r["ppo"]["per_seed"][k][s]) for k in keys]
+               for env, r in results.items() for s in range(seeds)), st)
     return text
 
 

@@ -73,6 +73,7 @@ def stamp_lines(s: dict) -> str:
 
 def write_md(path: Path, text: str, s: dict) -> None:
     """Write a Markdown result, its stamp first, and print it."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(stamp_lines(s) + text.rstrip("\n") + "\n")
     print(text)
 
@@ -81,6 +82,7 @@ def write_json(path: Path, data: dict, s: dict) -> None:
     """Write a JSON result: `data`'s keys after "stamp"."""
     import json
 
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps({"stamp": s, **data}, indent=2, default=float) + "\n")
 
 
@@ -90,6 +92,7 @@ def write_csv(path: Path, header: list[str], rows, s: dict) -> None:
     import gzip
     import json
 
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     opener = gzip.open if str(path).endswith(".gz") else open
     with opener(path, "wt", newline="") as f:
         f.write(f"# stamp: {json.dumps(s)}\n")

@@ -33,7 +33,6 @@ from), `curves.png` (IQM training return against real env steps, per task).
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime
 import json
 import math
@@ -48,7 +47,7 @@ import numpy as np
 from ahpso_jax import config, host_devices, stats, training
 from ahpso_jax.run import run_dir as run_dir_lib
 from ahpso_jax.run.run_dir import forward_fill
-from common import RESULTS, png_metadata, stamp, stamp_lines
+from common import RESULTS, png_metadata, stamp, stamp_lines, write_csv
 from reproduce import fmt, read_curves, run_config, train
 
 # task: the usual threshold (as in reproduce.py and bench_tasks.py)
@@ -186,15 +185,10 @@ def write(out: Path, results: dict, seeds: int, command: str, st: dict) -> str:
             lines.append(f"| {task} ({r['budget']:,}) | {name} | " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     (out / "table.md").write_text(stamp_lines(st) + text)
-    with open(out / "per_seed.csv", "w", newline="") as f:
-        f.write(f"# stamp: {json.dumps(st)}\n")  # common.write_csv's first line
-        w = csv.writer(f)
-        keys = list(next(iter(next(iter(results.values())).values()))["per_seed"])
-        w.writerow(["task", "variant", "seed"] + keys)
-        for task, runs in results.items():
-            for name, r in runs.items():
-                for s in range(seeds):
-                    w.writerow([task, name, s] + [float(r["per_seed"][k][s]) for k in keys])
+    keys = list(next(iter(next(iter(results.values())).values()))["per_seed"])
+    write_csv(out / "per_seed.csv", ["task", "variant", "seed"] + keys,
+              ([task, name, s] + [float(r["per_seed"][k][s]) for k in keys]
+               for task, runs in results.items() for name, r in runs.items() for s in range(seeds)), st)
     return text
 
 

@@ -79,7 +79,6 @@ def main():
     meta = {"jax": jax.__version__, "device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
             "command": "python experiments/lab/bench_brax_resets.py " + " ".join(
                 f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items()), "ppo": args}
-    RESULTS.mkdir(exist_ok=True)
     write_json(RESULTS / "bench_brax_resets.json", {"meta": meta, "rows": rows}, s)
     head = "| env | resets | one reset state | reset states drawn | XLA temp | compile | run | steps/s |\n|---|---|---|---|---|---|---|---|\n"
     body = "".join(f"| {r['env']} | {r['resets']} | {r['reset_state_bytes'] / 1024:.1f} KiB | "

@@ -56,7 +56,6 @@ def main():
                              "return_at_ppo_wall_clock": return_at(res, ppo_seconds),
                              "final_return": res["final_return"]})
                 print(rows[-1], flush=True)
-    RESULTS.mkdir(exist_ok=True)
     write_json(RESULTS / "bench_ddpg.json", {"rows": rows}, s)
     fmt = lambda x: "not reached" if x is None else (f"{x:,.0f}" if x >= 100 else f"{x:.2f}")
     lines = ["# DDPG beside PPO at equal env steps (mean training return across seeds; time = training seconds "

@@ -141,7 +141,6 @@ def main():
         for name, r in res["seeds8"].items():
             lines.append(f"| {name} | {r['fresh']['s']:.3f} | {r['solved']['s']:.3f} | {r['solved']['s'] / 8:.3f} |")
         lines.append("")
-    RESULTS.mkdir(exist_ok=True)
     write_json(RESULTS / "bench_hybrid.json", results, s)
     md = "\n".join(lines)
     write_md(RESULTS / "bench_hybrid.md", md, s)

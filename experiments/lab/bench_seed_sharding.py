@@ -58,7 +58,6 @@ def main():
              f"| 8 seeds, sharded over {n} devices | {sharded:.2f} | {sharded / one:.2f} | "
              f"{', '.join(f'{x:.0f}' for x in final_sharded)} |"]
     md = "\n".join(lines) + "\n"
-    RESULTS.mkdir(exist_ok=True)
     write_md(RESULTS / "bench_seed_sharding.md", md, s)
 
 

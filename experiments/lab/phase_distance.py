@@ -72,7 +72,6 @@ def main():
     lines += ["", f"Actor: {x0.shape[0]} parameters. Without the mutation a coordinate can move at most "
               f"{hcfg.swarm.iterations} x v_max = {hcfg.swarm.iterations * hcfg.swarm.v_max:g} in a phase."]
     md = "\n".join(lines) + "\n"
-    RESULTS.mkdir(exist_ok=True)
     write_md(RESULTS / "phase_distance.md", md, s)
 
 

@@ -106,7 +106,6 @@ def main() -> None:
     out = {"device": f"{jax.devices()[0].device_kind} ({jax.default_backend()}), {platform.processor() or platform.machine()}",
            "jax": jax.__version__, "iterations": ITERATIONS, "splits": [split_in_child(n) for n in sorted(REPEATS)]}
     one, eight = out["splits"]
-    RESULTS.mkdir(exist_ok=True)
     write_json(RESULTS / "ppo_time_split.json", out, s)
     lines = [f"# Where PPO's time goes: PureJaxRL's work ({out['device']}, jax {out['jax']})", "",
              f"{ITERATIONS} iterations of 512 env steps a seed; the fastest of the interleaved runs (median in "

@@ -92,7 +92,6 @@ def main():
         f"{args.iterations} iterations, {args.seeds} seeds", "",
         "| optimiser | median distance from x0, first | last | median abs(v), last | distance > 1000x the first at | "
         "seeds that improve on x0 | best fitness, median [min, max] |", "|---|---|---|---|---|---|---|", *rows]) + "\n"
-    RESULTS.mkdir(exist_ok=True)
     write_md(RESULTS / "swarm_divergence.md", md, s)
     import matplotlib
     matplotlib.use("Agg")

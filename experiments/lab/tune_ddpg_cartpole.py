@@ -71,7 +71,6 @@ def main():
         print(lines[-1], flush=True)
     lines += ["", f"Rule: the highest mean final return over the tuning seeds. Chosen: {max(means, key=means.get)}."]
     md = "\n".join(lines) + "\n"
-    RESULTS.mkdir(exist_ok=True)
     write_md(RESULTS / "tune_ddpg_cartpole.md", md, s)
 
 
