@@ -125,6 +125,13 @@ def after_first_solve(curve, solved: float, below: float) -> dict:
     return out
 
 
+def evaluations(curve) -> np.ndarray:
+    """The rows of an evaluation curve [iterations, seeds] (NaN between evaluations) at which every
+    seed was evaluated (`eval_every`'s iterations and the last): [evaluations, seeds]."""
+    x = np.asarray(curve, float)
+    return x[np.isfinite(x).all(axis=1)]
+
+
 def return_at_budget(curve, env_steps, budget: float, window: int = 5) -> np.ndarray:
     """Per seed, the mean return of the last `window` iterations that ended within `budget` real env
     steps; NaN for a seed whose run ended before the budget (it has no number there) or whose

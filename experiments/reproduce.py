@@ -168,8 +168,10 @@ def per_seed_numbers(summary: dict, curves: dict, thresholds, budgets, solved: f
         out[f"return_per_step_{b}"] = stats.mean_return_per_step(filled, curves["env_steps"], b)
         out[f"eval_at_{b}"] = stats.return_at_budget(evals, curves["env_steps"], b, window=1)
     held = stats.after_first_solve(filled, solved, thresholds[-1])
+    greedy = stats.after_first_solve(stats.evaluations(curves["eval"]), solved, thresholds[-1])
     for k in ("fell", "share_below", "longest_dip", "lowest"):
         out[f"{k}_after_solve"] = held[k]
+        out[f"{k}_after_solve_greedy"] = greedy[k]
     return out
 
 
@@ -245,20 +247,24 @@ def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict
                               for b in budgets) + "."]
 
     below = thresholds[-1]
-    lines += ["", f"## Holding the solved task: per seed, the PPO iterations after its first training return of "
-              f"{solved:g}; paired against PPO on the share of them below {below} (lower is better)", "",
-              f"| run | seeds that solved | of them, fell below {below} again | share of later iterations below "
-              f"{below} | longest dip (iterations, most) | lowest return after solving | paired against PPO |",
-              "|---|---|---|---|---|---|---|"]
-    for name, num in numbers.items():
-        solved_seeds = np.isfinite(num["fell_after_solve"])
-        if not solved_seeds.any():
-            lines.append(f"| {name} | 0 | n/a | n/a | n/a | n/a | n/a |")
-            continue
-        versus = "" if name == "ppo" else paired(-num["share_below_after_solve"], -ppo["share_below_after_solve"])
-        lines.append(f"| {name} | {int(solved_seeds.sum())} | {int(np.nansum(num['fell_after_solve']))} | "
-                     f"{ci(num['share_below_after_solve'], 3)} | {np.nanmax(num['longest_dip_after_solve']):.0f} | "
-                     f"{np.nanmin(num['lowest_after_solve']):.0f} | {versus} |")
+    for suffix, policy, unit in (("", "the sampling policy: the PPO iterations after its first training return", "iterations"),
+                                 ("_greedy", "the greedy policy: the deterministic evaluations after its first "
+                                  "evaluation return", "evaluations")):
+        lines += ["", f"## Holding the solved task, {policy} of {solved:g}; per seed, paired against PPO on the "
+                  f"share of them below {below} (lower is better)", "",
+                  f"| run | seeds that solved | of them, fell below {below} again | share of later {unit} below "
+                  f"{below} | longest dip ({unit}, most) | lowest return after solving | paired against PPO |",
+                  "|---|---|---|---|---|---|---|"]
+        for name, num in numbers.items():
+            fell, share = num[f"fell_after_solve{suffix}"], num[f"share_below_after_solve{suffix}"]
+            solved_seeds = np.isfinite(fell)
+            if not solved_seeds.any():
+                lines.append(f"| {name} | 0 | n/a | n/a | n/a | n/a | n/a |")
+                continue
+            versus = "" if name == "ppo" else paired(-share, -ppo[f"share_below_after_solve{suffix}"])
+            lines.append(f"| {name} | {int(solved_seeds.sum())} | {int(np.nansum(fell))} | {ci(share, 3)} | "
+                         f"{np.nanmax(num[f'longest_dip_after_solve{suffix}']):.0f} | "
+                         f"{np.nanmin(num[f'lowest_after_solve{suffix}']):.0f} | {versus} |")
 
     lines += ["", "## The swarm's phases (all seeds together): how often gbest beat the PPO actor on its own fitness "
               "episodes, by how much, how often it was adopted, and under `verified` the gain that held on "

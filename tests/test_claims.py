@@ -115,6 +115,34 @@ def first_solves() -> str:
     return f"first reaches 500 at iteration {h:g} (the median over seeds; PPO at {p:g})"
 
 
+@functools.cache
+def greedy(figure: str = "fig6_inverted_pendulum") -> dict:
+    """{run: (the PPO iterations of its evaluations, evaluation return [evaluations, seeds])} from
+    a figure's curves, the rows reproduce.py reads the greedy policy's hold from (`stats.evaluations`)."""
+    _, rows = read_csv(RESULTS / figure / "curves.csv.gz")
+    runs: dict = {}
+    for r in rows:
+        runs.setdefault(r["run"], {}).setdefault(int(r["seed"]), []).append(
+            (int(r["iteration"]), float(r["eval_return"] or "nan")))
+    out = {}
+    for run, seeds in runs.items():
+        x = np.array([[v for _, v in seeds[s]] for s in sorted(seeds)]).T
+        iterations = np.array([i for i, _ in seeds[0]])[np.isfinite(x).all(axis=1)]
+        out[run] = (iterations, stats.evaluations(x))
+    return out
+
+
+def greedy_holds() -> str:
+    """results.md: the greedy policy's hold on the pendulum, the hybrid's and PPO's."""
+    held = {k: stats.after_first_solve(greedy()[k][1], 500, 450) for k in ("ahpso_ppo", "ppo")}
+    first = {k: np.median(greedy()[k][0][stats.first_sustained(greedy()[k][1], 500, 1)]) for k in held}
+    h, p = held["ahpso_ppo"], held["ppo"]
+    return (f"falls below 450 on {int(np.nansum(h['fell']))} of {int(np.isfinite(h['fell']).sum())} seeds "
+            f"(lowest {np.nanmin(h['lowest']):.0f}), PPO's on {int(np.nansum(p['fell']))} of "
+            f"{int(np.isfinite(p['fell']).sum())}; the hybrid's first scores 500 at PPO iteration "
+            f"{first['ahpso_ppo']:g} (the median over seeds; PPO's at {first['ppo']:g})")
+
+
 NOMINAL = {"pole_mass_scale": 1.0, "pole_length_scale": 1.0, "obs_noise": 0.0, "action_noise": 0.0}
 
 
@@ -189,6 +217,7 @@ CLAIMS = [
        functools.partial(lambda run: f"| {run} | " + stability_row(run, "stability_candidates"), run))
       for run in ("ahpso_ppo:stochastic", "ahpso_ppo:episodes4", "ahpso_ppo:critic_episodes16")),
     ("stability: from iteration 60 on", "docs/results.md", late_falls),
+    ("stability: the greedy policy holds", "docs/results.md", greedy_holds),
 ]
 
 

@@ -26,7 +26,8 @@ def test_quick_fig5_writes_figure_table_and_per_seed_csvs(tmp_path):
     runs = ("ppo", "ahpso_ppo", "ddpg", "ppo:same_steps")
     table = (out / "table.md").read_text()
     assert table.startswith("> stamp: ")  # every file says what made it
-    assert "## Holding the solved task" in table
+    assert "## Holding the solved task, the sampling policy" in table
+    assert "## Holding the solved task, the greedy policy" in table
     for name in runs:
         assert f"| {name} |" in table
     assert "Paired against PPO on the same seeds" in table
