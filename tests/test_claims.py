@@ -143,6 +143,26 @@ def greedy_holds() -> str:
             f"{first['ahpso_ppo']:g} (the median over seeds; PPO's at {first['ppo']:g})")
 
 
+@functools.cache
+def trap():
+    return table(RESULTS / "trap_ppo" / "per_seed.csv", key="setting")
+
+
+def trap_row(setting: str) -> str:
+    """A row of results.md's trap table, from the per-seed file (solved, and two IQM [CI] columns)."""
+    x = trap()[setting]
+    cells = [f"{int(x['solved'].sum())}/{len(x['solved'])}"] + [
+        "{:,.1f} [{:,.1f}, {:,.1f}]".format(*stats.iqm_ci(x[c])) for c in ("final_eval_return", "best_training_return")]
+    return " | ".join(cells) + " |"
+
+
+def trap_found_the_flag() -> str:
+    best = trap()["mcc_gymnax_blines"]["best_training_return"]
+    found = best[best > 0]
+    return (f"on {len(found)} of {len(best)} seeds some iteration's finished episodes reached it (a best training "
+            f"return of {found.min():.0f} to {found.max():.0f})")
+
+
 NOMINAL = {"pole_mass_scale": 1.0, "pole_length_scale": 1.0, "obs_noise": 0.0, "action_noise": 0.0}
 
 
@@ -218,6 +238,16 @@ CLAIMS = [
       for run in ("ahpso_ppo:stochastic", "ahpso_ppo:episodes4", "ahpso_ppo:critic_episodes16")),
     ("stability: from iteration 60 on", "docs/results.md", late_falls),
     ("stability: the greedy policy holds", "docs/results.md", greedy_holds),
+    ("trap: Rejax's setting", "docs/results.md", lambda: "MountainCarContinuous-v0 | " + trap_row("mcc_rejax")),
+    ("trap: gymnax-blines' setting", "docs/results.md", lambda: (
+        "1M steps | MountainCarContinuous-v0 | " + trap_row("mcc_gymnax_blines"))),
+    ("trap: RL Zoo's MountainCar-v0", "docs/results.md", lambda: "MountainCar-v0 | " + trap_row("mc_sb3_zoo")),
+    ("trap: PPO found the flag and left it", "docs/results.md", trap_found_the_flag),
+    ("README: the trap", "README.md", lambda: (
+        f"ends standing still on {min(int((abs(trap()[k]['final_eval_return']) < 1).sum()) for k in ('mcc_rejax', 'mcc_gymnax_blines'))} "
+        f"of 16 seeds (at gymnax-blines' setting it reaches the flag on "
+        f"{int((trap()['mcc_gymnax_blines']['best_training_return'] > 0).sum())} seeds and leaves it again); discrete "
+        f"MountainCar-v0 is no trap at RL Zoo's setting ({int(trap()['mc_sb3_zoo']['solved'].sum())} of 16 solve)")),
 ]
 
 
