@@ -163,6 +163,22 @@ def trap_found_the_flag() -> str:
             f"return of {found.min():.0f} to {found.max():.0f})")
 
 
+@functools.cache
+def swarm_bench() -> dict:
+    """{(bounds, problem, dim, algo): median final best f} of bench_swarm.csv."""
+    _, rows = read_csv(RESULTS / "bench_swarm.csv")
+    return {(r["bounds"], r["problem"], int(r["dim"]), r["algo"]): float(r["median"]) for r in rows}
+
+
+def lowest_counts() -> str:
+    """ahpso.md: in how many cells each optimiser has the lowest median."""
+    b = swarm_bench()
+    cells = sorted({k[:3] for k in b})
+    best = [min(("ahpso", "ahpso_fixed", "pso"), key=lambda a: b[c + (a,)]) for c in cells]
+    return (f"has the lowest median in {best.count('pso')} of the {len(cells)} cells; AHPSO as the paper writes it "
+            f"in {best.count('ahpso') or 'none'}")
+
+
 NOMINAL = {"pole_mass_scale": 1.0, "pole_length_scale": 1.0, "obs_noise": 0.0, "action_noise": 0.0}
 
 
@@ -243,6 +259,19 @@ CLAIMS = [
         "1M steps | MountainCarContinuous-v0 | " + trap_row("mcc_gymnax_blines"))),
     ("trap: RL Zoo's MountainCar-v0", "docs/results.md", lambda: "MountainCar-v0 | " + trap_row("mc_sb3_zoo")),
     ("trap: PPO found the flag and left it", "docs/results.md", trap_found_the_flag),
+    ("bench_swarm: the lowest medians", "docs/ahpso.md", lowest_counts),
+    ("bench_swarm: 30-D sphere, bounded", "docs/ahpso.md", lambda: (
+        f"30-D sphere, bounded: {swarm_bench()['bounded', 'sphere', 30, 'ahpso']:,.0f} against "
+        f"{swarm_bench()['bounded', 'sphere', 30, 'pso']:.1e}; 30-D Rastrigin: "
+        f"{swarm_bench()['bounded', 'rastrigin', 30, 'ahpso']:.0f} against "
+        f"{swarm_bench()['bounded', 'rastrigin', 30, 'pso']:.0f})")),
+    ("bench_swarm: the two changes", "docs/ahpso.md", lambda: (
+        f"(30-D sphere {swarm_bench()['bounded', 'sphere', 30, 'ahpso_fixed']:.1f}, Griewank "
+        f"{swarm_bench()['bounded', 'griewank', 30, 'ahpso_fixed']:.2f} against "
+        f"{swarm_bench()['bounded', 'griewank', 30, 'ahpso']:.1f})")),
+    ("bench_swarm: 100-D Ackley", "docs/ahpso.md", lambda: (
+        f"(100-D Ackley, bounded: {swarm_bench()['bounded', 'ackley', 100, 'ahpso_fixed']:.1f} against PSO's "
+        f"{swarm_bench()['bounded', 'ackley', 100, 'pso']:.1f})")),
     ("README: the trap", "README.md", lambda: (
         f"ends standing still on {min(int((abs(trap()[k]['final_eval_return']) < 1).sum()) for k in ('mcc_rejax', 'mcc_gymnax_blines'))} "
         f"of 16 seeds (at gymnax-blines' setting it reaches the flag on "
