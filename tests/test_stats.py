@@ -106,3 +106,10 @@ def test_after_first_solve_counts_only_what_follows_each_seeds_first_solve():
     np.testing.assert_array_equal(out["fell"], [1, 0])
     never = stats.after_first_solve(np.array([[100.0], [499.0]]), 500, 450)
     assert np.isnan(never["share_below"][0]) and np.isnan(never["fell"][0])
+
+
+def test_evaluations_are_the_rows_every_seed_was_evaluated_at():
+    nan = np.nan
+    curve = np.array([[nan, nan], [1.0, 2.0], [nan, nan], [3.0, nan], [5.0, 6.0]])  # [iterations, seeds]
+    np.testing.assert_array_equal(stats.evaluations(curve), [[1.0, 2.0], [5.0, 6.0]])
+    assert stats.evaluations(np.full((3, 2), nan)).shape == (0, 2)
