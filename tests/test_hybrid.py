@@ -2,6 +2,7 @@
 swarm method, and honest env-step accounting."""
 
 import csv
+import functools
 
 import chex
 import jax
@@ -18,11 +19,20 @@ TINY = ["env=cartpole", "total_timesteps=5120", "ppo.num_envs=16", "ppo.num_step
         "swarm.interval=5", "swarm.num_particles=5", "swarm.iterations=3", "max_episode_steps=60"]
 
 
-def run(overrides, keys=None):
+def run(overrides):
     cfg = config.load(TINY + overrides)
     trainer = training.make_train(cfg)
-    keys = training.seed_keys(cfg) if keys is None else keys
-    return trainer, jax.tree.map(np.asarray, jax.jit(trainer.train)(keys))
+    return trainer, jax.tree.map(np.asarray, jax.jit(trainer.train)(training.seed_keys(cfg)))
+
+
+# PPO's run that the swarm-off and swarm-on tests both compare against: two seeds, an episode limit
+# with room for the first phase to improve; trained once on the worker that runs both
+PPO_RUN = ("algo=ppo", "seed=1", "num_seeds=2", "max_episode_steps=200")
+
+
+@functools.cache
+def ppo_run():
+    return run(list(PPO_RUN))[1]
 
 
 def make_phase(overrides):
@@ -49,10 +59,11 @@ def phase_keys(key):
 LR = 1e-3  # the critic's learning rate handed to `phase` in these tests
 
 
+@pytest.mark.xdist_group("ppo_run")
 @pytest.mark.slow
 def test_swarm_off_is_bit_identical_to_ppo():
-    _, (ppo_state, ppo_metrics, ppo_final) = run(["algo=ppo", "seed=1"])
-    _, (h_state, h_metrics, h_final) = run(["algo=ahpso_ppo", "swarm.iterations=0", "seed=1"])
+    ppo_state, ppo_metrics, ppo_final = ppo_run()
+    _, (h_state, h_metrics, h_final) = run(["algo=ahpso_ppo", "swarm.iterations=0", *PPO_RUN[1:]])
     for k, v in ppo_metrics.items():
         np.testing.assert_array_equal(v, h_metrics[k], err_msg=k)
     chex.assert_trees_all_equal(ppo_state.params, h_state.ppo.params)  # structure and every bit
@@ -60,11 +71,11 @@ def test_swarm_off_is_bit_identical_to_ppo():
     assert (h_metrics["env_steps_swarm_phase"] == 0).all()
 
 
+@pytest.mark.xdist_group("ppo_run")
 @pytest.mark.slow
 def test_swarm_on_changes_the_run_and_is_traced_once_with_seeds_vmapped():
-    longer = ["max_episode_steps=200"]  # so that the first phase has room to improve
-    _, (_, ppo_metrics, _) = run(["algo=ppo", "seed=1", "num_seeds=2"] + longer)
-    trainer, (state, metrics, final) = run(["algo=ahpso_ppo", "seed=1", "num_seeds=2"] + longer)
+    _, ppo_metrics, _ = ppo_run()
+    trainer, (state, metrics, final) = run(["algo=ahpso_ppo", *PPO_RUN[1:]])
     assert len(trainer.traces) == 1
     assert metrics["return_mean"].shape == (10, 2) and final.shape == (2, 2)
     gain = metrics["swarm_gain"]
