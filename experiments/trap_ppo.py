@@ -28,7 +28,9 @@ for 5 PPO iterations in a row: `stats.first_sustained`), the final deterministic
 return and the best training return any iteration reached (IQM [95% bootstrap CI]), the real
 env steps and the train seconds.
 
-Writes experiments/results/<out>/: `table.md` and `per_seed.csv`, stamped (`common.py`).
+Writes experiments/results/<out>/: `table.md`, `per_seed.csv` (with the PPO iteration of each
+seed's best training return) and `curves.csv.gz` (per seed, every iteration with a finished
+episode or an evaluation), stamped (`common.py`).
 """
 
 from __future__ import annotations
@@ -79,9 +81,11 @@ def numbers(task: str, summary: dict, curves: dict) -> dict:
     the final evaluation return, the best training return, real env steps and train seconds."""
     filled = forward_fill(curves["return"])
     first = stats.first_sustained(filled, THRESHOLD[task], HOLD)
+    best = np.nanmax(curves["return"], axis=0)
     return {"solved": (first >= 0).astype(float), "iteration_solved": np.where(first >= 0, first + 1, np.nan),
             "final_eval_return": np.array(summary["final_return"], float),
-            "best_training_return": np.nanmax(curves["return"], axis=0),
+            "best_training_return": best,
+            "iteration_of_best": np.nanargmax(np.nan_to_num(curves["return"], nan=-np.inf), axis=0) + 1.0,
             "env_steps": np.array(summary["env_steps_per_seed"], float),
             "train_s": np.full(filled.shape[1], summary["train_time_s"])}
 
@@ -101,7 +105,7 @@ def main() -> None:
     host_devices.split_cpu(seeds)
     out = RESULTS / args.out
     s = stamp()
-    per_seed, rows = {}, []
+    per_seed, rows, curve_rows = {}, [], []
     with tempfile.TemporaryDirectory() as work:
         for name in names:
             task, overrides, _, _ = SETTINGS[name]
@@ -111,8 +115,16 @@ def main() -> None:
             per_seed[name] = numbers(task, summary, curves)
             rows += [[name, task, seed] + [f"{per_seed[name][k][seed]:.6g}" for k in per_seed[name]]
                      for seed in range(seeds)]
+            # the iterations with a finished episode or an evaluation (most have neither: an episode
+            # lasts up to 999 steps)
+            for i, seed in zip(*np.nonzero(np.isfinite(curves["return"]) | np.isfinite(curves["eval"]))):
+                curve_rows.append([name, seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]
+                                  + ["" if np.isnan(v) else f"{v:.6g}" for v in (curves["return"][i, seed],
+                                                                                curves["eval"][i, seed])])
     header = ["setting", "task", "seed"] + list(next(iter(per_seed.values())))
     write_csv(out / "per_seed.csv", header, rows, s)
+    write_csv(out / "curves.csv.gz", ["setting", "seed", "iteration", "env_steps", "return_mean", "eval_return"],
+              sorted(curve_rows, key=lambda r: (names.index(r[0]), r[1], r[2])), s)
 
     lines = [f"# PPO at its published settings on the tasks with a trap, {seeds} seeds (0-{seeds - 1}); IQM [95% CI]",
              "", f"Solved: the training return holds the task's threshold for {HOLD} PPO iterations in a row "
