@@ -159,8 +159,16 @@ def trap_row(setting: str) -> str:
 def trap_found_the_flag() -> str:
     best = trap()["mcc_gymnax_blines"]["best_training_return"]
     found = best[best > 0]
+    when = trap()["mcc_gymnax_blines"]["iteration_of_best"][best > 0]
     return (f"on {len(found)} of {len(best)} seeds some iteration's finished episodes reached it (a best training "
-            f"return of {found.min():.0f} to {found.max():.0f})")
+            f"return of {found.min():.0f} to {found.max():.0f}), each time by PPO iteration {when.max():.0f} of 1,953")
+
+
+def trap_never_evaluated_at_the_flag() -> str:
+    _, rows = read_csv(RESULTS / "trap_ppo" / "curves.csv.gz")
+    evals = [float(r["eval_return"]) for r in rows if r["setting"] == "mcc_gymnax_blines" and r["eval_return"]]
+    assert len(evals) >= 16 * 39  # every seed's evaluation every 50 iterations and at the end
+    return "No deterministic evaluation of any seed reaches it." if max(evals) < 90 else "an evaluation reached it"
 
 
 @functools.cache
@@ -259,6 +267,7 @@ CLAIMS = [
         "1M steps | MountainCarContinuous-v0 | " + trap_row("mcc_gymnax_blines"))),
     ("trap: RL Zoo's MountainCar-v0", "docs/results.md", lambda: "MountainCar-v0 | " + trap_row("mc_sb3_zoo")),
     ("trap: PPO found the flag and left it", "docs/results.md", trap_found_the_flag),
+    ("trap: no evaluation at the flag", "docs/results.md", trap_never_evaluated_at_the_flag),
     ("bench_swarm: the lowest medians", "docs/ahpso.md", lowest_counts),
     ("bench_swarm: 30-D sphere, bounded", "docs/ahpso.md", lambda: (
         f"30-D sphere, bounded: {swarm_bench()['bounded', 'sphere', 30, 'ahpso']:,.0f} against "
