@@ -75,16 +75,25 @@ def stability(study: str = "."):
     return table(RESULTS / study / "stability_inverted_pendulum.csv")
 
 
+def committed_curves(path: Path, column: str) -> dict:
+    """{run: (its PPO iterations [iterations], `column` [iterations, seeds], NaN where empty)} of a
+    study's committed curves file (one row per run, seed and iteration)."""
+    _, rows = read_csv(path)
+    runs: dict = {}
+    for r in rows:
+        runs.setdefault(r["run"], {}).setdefault(int(r["seed"]), []).append(
+            (int(r["iteration"]), float(r[column] or "nan")))
+    return {run: (np.array([i for i, _ in seeds[0]]), np.array([[v for _, v in seeds[s]] for s in sorted(seeds)]).T)
+            for run, seeds in runs.items()}
+
+
 @functools.cache
 def stability_curves() -> dict:
     """{run: training return [iterations, seeds]}, forward-filled as the study reads them."""
     from ahpso_jax.run.run_dir import forward_fill
 
-    _, rows = read_csv(RESULTS / "stability_inverted_pendulum_curves.csv.gz")
-    runs: dict = {}
-    for r in rows:
-        runs.setdefault(r["run"], {}).setdefault(int(r["seed"]), []).append(float(r["return_mean"] or "nan"))
-    return {k: forward_fill(np.array([v[s] for s in sorted(v)]).T) for k, v in runs.items()}
+    curves = committed_curves(RESULTS / "stability_inverted_pendulum_curves.csv.gz", "return_mean")
+    return {run: forward_fill(x) for run, (_, x) in curves.items()}
 
 
 def fell(run: str, study: str = ".") -> str:
@@ -119,17 +128,8 @@ def first_solves() -> str:
 def greedy(figure: str = "fig6_inverted_pendulum") -> dict:
     """{run: (the PPO iterations of its evaluations, evaluation return [evaluations, seeds])} from
     a figure's curves, the rows reproduce.py reads the greedy policy's hold from (`stats.evaluations`)."""
-    _, rows = read_csv(RESULTS / figure / "curves.csv.gz")
-    runs: dict = {}
-    for r in rows:
-        runs.setdefault(r["run"], {}).setdefault(int(r["seed"]), []).append(
-            (int(r["iteration"]), float(r["eval_return"] or "nan")))
-    out = {}
-    for run, seeds in runs.items():
-        x = np.array([[v for _, v in seeds[s]] for s in sorted(seeds)]).T
-        iterations = np.array([i for i, _ in seeds[0]])[np.isfinite(x).all(axis=1)]
-        out[run] = (iterations, stats.evaluations(x))
-    return out
+    curves = committed_curves(RESULTS / figure / "curves.csv.gz", "eval_return")
+    return {run: (iterations[np.isfinite(x).all(axis=1)], stats.evaluations(x)) for run, (iterations, x) in curves.items()}
 
 
 def greedy_holds() -> str:
@@ -185,6 +185,17 @@ def lowest_counts() -> str:
     best = [min(("ahpso", "ahpso_fixed", "pso"), key=lambda a: b[c + (a,)]) for c in cells]
     return (f"has the lowest median in {best.count('pso')} of the {len(cells)} cells; AHPSO as the paper writes it "
             f"in {best.count('ahpso') or 'none'}")
+
+
+def trap_in_the_readme() -> str:
+    """README: the seeds that end standing still (a final return within 1 of 0: no fuel spent, no
+    flag) at both MountainCarContinuous settings, those whose episodes reached the flag, and
+    MountainCar-v0's solved seeds."""
+    still = min(int((abs(trap()[k]["final_eval_return"]) < 1).sum()) for k in ("mcc_rejax", "mcc_gymnax_blines"))
+    found = int((trap()["mcc_gymnax_blines"]["best_training_return"] > 0).sum())
+    return (f"ends standing still on {still} of 16 seeds (at gymnax-blines' setting it reaches the flag on {found} "
+            f"seeds and leaves it again); discrete MountainCar-v0 is no trap at RL Zoo's setting "
+            f"({int(trap()['mc_sb3_zoo']['solved'].sum())} of 16 solve)")
 
 
 NOMINAL = {"pole_mass_scale": 1.0, "pole_length_scale": 1.0, "obs_noise": 0.0, "action_noise": 0.0}
@@ -281,11 +292,7 @@ CLAIMS = [
     ("bench_swarm: 100-D Ackley", "docs/ahpso.md", lambda: (
         f"(100-D Ackley, bounded: {swarm_bench()['bounded', 'ackley', 100, 'ahpso_fixed']:.1f} against PSO's "
         f"{swarm_bench()['bounded', 'ackley', 100, 'pso']:.1f})")),
-    ("README: the trap", "README.md", lambda: (
-        f"ends standing still on {min(int((abs(trap()[k]['final_eval_return']) < 1).sum()) for k in ('mcc_rejax', 'mcc_gymnax_blines'))} "
-        f"of 16 seeds (at gymnax-blines' setting it reaches the flag on "
-        f"{int((trap()['mcc_gymnax_blines']['best_training_return'] > 0).sum())} seeds and leaves it again); discrete "
-        f"MountainCar-v0 is no trap at RL Zoo's setting ({int(trap()['mc_sb3_zoo']['solved'].sum())} of 16 solve)")),
+    ("README: the trap", "README.md", trap_in_the_readme),
 ]
 
 
