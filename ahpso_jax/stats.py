@@ -11,6 +11,12 @@ Curves: the IQM and its CI at every point (PPO iteration). rliable's
 bootstrap resamples the seeds of each point independently, so the band is a
 pointwise (marginal) 95% CI, not a band for the whole curve.
 
+Fast: a bootstrap calls its statistic once per replicate, so the IQM and the
+probability of improvement are computed here with NumPy alone, the same
+operations as scipy's `trim_mean` and rliable's Mann-Whitney count without
+scipy's per-call wrappers (~100x faster a call; `tests/test_stats.py` checks
+them bit for bit against scipy and rliable).
+
 Reproducible: rliable 1.2.0 draws its resamples from NumPy's global RNG
 (`StratifiedBootstrap.update_indices` calls `np.random.choice`) whatever
 `random_state` says, so `iqm_ci` seeds that RNG for the call and restores its
@@ -20,14 +26,23 @@ state afterwards. rliable is a core dependency: a sweep's summary uses it.
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import trim_mean
 
 REPS = 5000  # bootstrap replicates; the CI bounds move by < 1% of the IQM between seeds of the bootstrap
 
 
 def iqm(scores) -> np.ndarray:
-    """IQM over the leading (seed) axis; any trailing shape (e.g. [seeds, iterations] -> [iterations])."""
-    return trim_mean(np.asarray(scores, float), proportiontocut=0.25, axis=0)
+    """IQM over the leading (seed) axis; any trailing shape (e.g. [seeds, iterations] -> [iterations]).
+    `scipy.stats.trim_mean(scores, 0.25, axis=0)` to the bit: without a NaN, its own partition and
+    mean over the last axis; with one (rare: scipy then goes column by column), scipy itself."""
+    x = np.asarray(scores, float)
+    if x.shape[0] == 0 or np.isnan(x).any():
+        from scipy.stats import trim_mean
+
+        return trim_mean(x, proportiontocut=0.25, axis=0)
+    x = np.moveaxis(x, 0, -1)
+    low = int(0.25 * x.shape[-1])
+    high = x.shape[-1] - low
+    return np.mean(np.partition(x, (low, high - 1), axis=-1)[..., low:high], axis=-1)
 
 
 def mean(scores) -> np.ndarray:
@@ -55,13 +70,22 @@ def probability_of_improvement(x, y, reps: int = REPS, seed: int = 0):
     """P(a seed of X scores higher than a seed of Y) (Mann-Whitney; ties count half), with its CI:
     (point, low, high) for per-seed scores `x` [n] and `y` [m]."""
     from rliable import library as rly
-    from rliable import metrics
 
     x, y = (np.asarray(a, float).reshape(-1, 1) for a in (x, y))
     with _seeded(seed):
-        point, ci = rly.get_interval_estimates(
-            {"x>y": [x, y]}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), reps=reps)
+        point, ci = rly.get_interval_estimates({"x>y": [x, y]}, lambda a, b: np.array([_improvement(a, b)]), reps=reps)
     return float(point["x>y"][0]), float(ci["x>y"][0, 0]), float(ci["x>y"][1, 0])
+
+
+def _improvement(x, y) -> float:
+    """rliable's `metrics.probability_of_improvement` for one task (`x` [n, 1], `y` [m, 1]): the
+    Mann-Whitney U of X over Y (pairs where x > y, ties counting half) over n * m, counted pair by
+    pair instead of through scipy's ranks (the same half-integer, so the same float)."""
+    x, y = x[:, 0], y[:, 0]
+    if np.array_equal(x, y):
+        return 0.5
+    wins = np.count_nonzero(x[:, None] > y[None, :]) + 0.5 * np.count_nonzero(x[:, None] == y[None, :])
+    return wins / (len(x) * len(y))
 
 
 class _seeded:

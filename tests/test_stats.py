@@ -13,6 +13,24 @@ def test_iqm_is_the_mean_of_the_middle_half():
     np.testing.assert_array_equal(stats.iqm(curves), [3.5, 7.0])
 
 
+def test_iqm_and_the_improvement_are_scipys_and_rliables_to_the_bit():
+    """The fast forms the bootstraps call: scipy's trim_mean and rliable's Mann-Whitney count, on
+    ties, integer-valued returns and every seed count from 1 to 20 (with a NaN, iqm is scipy's)."""
+    from rliable import metrics
+    from scipy.stats import trim_mean
+
+    rng = np.random.default_rng(0)
+    for n in range(1, 21):
+        for draw in (rng.normal(size=(n, 7)), rng.integers(0, 4, size=(n, 7)).astype(float)):
+            assert stats.iqm(draw).tobytes() == trim_mean(draw, 0.25, axis=0).tobytes()
+            assert stats.iqm(draw[:, 0]).tobytes() == np.float64(trim_mean(draw[:, 0], 0.25)).tobytes()
+            x, y = draw[:, :1], draw[rng.permutation(n)][:, 1:2]
+            for a, b in ((x, y), (x, x), (y, x)):
+                assert stats._improvement(a, b) == metrics.probability_of_improvement(a, b)
+    draw[0, 3] = np.nan
+    assert stats.iqm(draw).tobytes() == trim_mean(draw, 0.25, axis=0).tobytes()
+
+
 @pytest.mark.slow
 def test_ci_brackets_the_iqm_and_is_reproducible():
     rng = np.random.default_rng(0)
