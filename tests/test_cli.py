@@ -99,14 +99,27 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     (["ddpg.actor_hidden=[]"], "ddpg.actor_hidden=[] must have at least one hidden layer"),
     (["ddpg.critic_hidden=[0]"], "ddpg.critic_hidden=[0] must be positive widths"),
 ])
-def test_bad_input_exits_2_with_one_line(cli, tmp_path, args, message):
-    result = cli(*args, "run_dir=bad")
+def test_bad_input_exits_2_with_one_line(tmp_path, monkeypatch, capsys, args, message):
+    """In-process (`train.main`, which the process's exit status is: `sys.exit(main())`), refused
+    before anything starts: the CPU is never set up and no directory is made. The subprocess test
+    below checks the status and the stderr a shell sees."""
+    from ahpso_jax import train
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(train.host_devices, "split_cpu", lambda *a: pytest.fail("bad input reached the CPU set-up"))
+    assert train.main([*args, "run_dir=bad"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), captured.err
+    assert message in lines[0] and captured.out == ""
+    assert not list(tmp_path.iterdir())
+
+
+def test_bad_input_in_a_shell_exits_2_with_one_line_and_no_traceback(cli, tmp_path):
+    result = cli("ddpg.gamma=1.5", "run_dir=bad")
     assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
-    assert message in lines[0]
-    assert "Traceback" not in result.stderr
-    assert not (tmp_path / "bad").exists() and not list(tmp_path.iterdir())
+    assert result.stderr == "error: ddpg.gamma=1.5 must be in (0, 1]\n" and result.stdout == ""
+    assert not list(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize("args, message", [  # in-process: the CLI's handling of ConfigError is tested above
