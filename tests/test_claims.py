@@ -212,6 +212,15 @@ def perturbed(figure: str, run: str) -> np.ndarray:
     return np.array([np.mean(by_seed[s]) for s in sorted(by_seed)])
 
 
+def robustness_row(env: str, figure: str) -> str:
+    """A row of docs/results.md's robustness table: each run's mean perturbed return, IQM [CI], and
+    P(an AHPSO-PPO seed beats a PPO seed)."""
+    cells = (stats.iqm_ci(perturbed(figure, run)) for run in ("ppo", "ahpso_ppo", "ddpg"))
+    p = stats.probability_of_improvement(perturbed(figure, "ahpso_ppo"), perturbed(figure, "ppo"))
+    return (f"| {env} | " + " | ".join(f"{m:,.0f} [{lo:,.0f}, {hi:,.0f}]" for m, lo, hi in cells)
+            + " | {:.2f} [{:.2f}, {:.2f}] |".format(*p[:3]))
+
+
 def vs_ppo(data, column: str, fewer: bool = False) -> str:
     """`paired` of AHPSO-PPO against PPO on one per-seed column of `data()`; `fewer`: lower is better."""
     x, y = data()["ahpso_ppo"][column], data()["ppo"][column]
@@ -254,12 +263,12 @@ CLAIMS = [
         f"**{paired(confirm()['gymnax/Pendulum-v1', 'lean']['eval_at_B'], confirm()['gymnax/Pendulum-v1', 'ppo']['eval_at_B'])} +**")),
     ("confirm: cartpole at B/4, the control", "docs/results.md", lambda: (
         f"**{paired(confirm()['cartpole', 'reuse_no_search']['return_at_0.25B'], confirm()['cartpole', 'ppo']['return_at_0.25B'])} +**")),
-    ("robustness: the pendulum's row", "docs/results.md", lambda: (
-        "| pendulum | " + " | ".join(
-            f"{p:,.0f} [{lo:,.0f}, {hi:,.0f}]" for p, lo, hi in (stats.iqm_ci(perturbed("fig6_inverted_pendulum", run))
-                                                                  for run in ("ppo", "ahpso_ppo", "ddpg")))
-        + " | " + "{:.2f} [{:.2f}, {:.2f}]".format(*stats.probability_of_improvement(
-            perturbed("fig6_inverted_pendulum", "ahpso_ppo"), perturbed("fig6_inverted_pendulum", "ppo"))[:3]) + " |")),
+    ("robustness: cartpole's row", "docs/results.md", lambda: robustness_row("cartpole", "fig5_cartpole")),
+    ("robustness: the pendulum's row", "docs/results.md", lambda: robustness_row("pendulum", "fig6_inverted_pendulum")),
+    ("fig5: behind PPO given the same steps at 500k", "docs/results.md", lambda: (
+        f"({stats.iqm(fig5()['ahpso_ppo']['return_at_500000']):.0f} against "
+        f"{stats.iqm(fig5()['ppo:same_steps']['return_at_500000']):.0f}, "
+        f"P = {paired(fig5()['ahpso_ppo']['return_at_500000'], fig5()['ppo:same_steps']['return_at_500000'])})")),
     ("README: the hybrid falls after solving", "README.md", lambda: (
         f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]})")),
     ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),
