@@ -212,6 +212,11 @@ def perturbed(figure: str, run: str) -> np.ndarray:
     return np.array([np.mean(by_seed[s]) for s in sorted(by_seed)])
 
 
+def share(data, run: str, column: str) -> str:
+    """IQM [CI] of a per-seed share column, three decimals (reproduce.py's holding tables)."""
+    return "{:.3f} [{:.3f}, {:.3f}]".format(*stats.iqm_ci(data()[run][column]))
+
+
 def robustness_row(env: str, figure: str) -> str:
     """A row of docs/results.md's robustness table: each run's mean perturbed return, IQM [CI], and
     P(an AHPSO-PPO seed beats a PPO seed)."""
@@ -263,6 +268,12 @@ CLAIMS = [
         f"**{paired(confirm()['gymnax/Pendulum-v1', 'lean']['eval_at_B'], confirm()['gymnax/Pendulum-v1', 'ppo']['eval_at_B'])} +**")),
     ("confirm: cartpole at B/4, the control", "docs/results.md", lambda: (
         f"**{paired(confirm()['cartpole', 'reuse_no_search']['return_at_0.25B'], confirm()['cartpole', 'ppo']['return_at_0.25B'])} +**")),
+    ("fig5: neither holds cartpole", "docs/results.md", lambda: (
+        f"475: {share(fig5, 'ahpso_ppo', 'share_below_after_solve')} against PPO's "
+        f"{share(fig5, 'ppo', 'share_below_after_solve')}; paired P = "
+        f"{vs_ppo(fig5, 'share_below_after_solve', fewer=True)}), and the greedy policy on "
+        f"{int(fig5()['ahpso_ppo']['fell_after_solve_greedy'].sum())} of 16 against PPO's "
+        f"{int(fig5()['ppo']['fell_after_solve_greedy'].sum())}")),
     ("robustness: cartpole's row", "docs/results.md", lambda: robustness_row("cartpole", "fig5_cartpole")),
     ("robustness: the pendulum's row", "docs/results.md", lambda: robustness_row("pendulum", "fig6_inverted_pendulum")),
     ("fig5: behind PPO given the same steps at 500k", "docs/results.md", lambda: (
