@@ -289,7 +289,7 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
         values = carry.values
 
         def segment(state, i):
-            state, metrics = over_seeds(lambda a: algorithm(a[1]).segment(a[0]), (state, values))  # [rows, per_segment]
+            state, metrics = over_seeds(lambda a: algorithm(a[1]).segment(a[0], i), (state, values))  # [rows, per_segment]
             metrics = jax.tree.map(lambda x: jnp.moveaxis(x, 0, 1), metrics)  # [per_segment, rows]
             if eval_segments:  # the deterministic return on fresh episodes, on every row's same start states
                 metrics["eval_return"] = evaluate_during(state, i)
@@ -366,7 +366,8 @@ def make_train(cfg, progress: Callable | None = None, env=None) -> Trainer:
 
     def train_one(key):
         k_init, k_eval = jax.random.split(key)
-        state, metrics = jax.lax.scan(lambda s, _: own.segment(s), own.init(k_init), None, n_segments)
+        state, metrics = jax.lax.scan(lambda s, i: own.segment(s, i), own.init(k_init),
+                                      jnp.arange(n_segments, dtype=jnp.int32))
         return state, flatten(metrics), finish(state, k_eval)
 
     return Trainer(train, train_one, init_carry, run_chunk, finish_rows, env, actor, n_iterations,

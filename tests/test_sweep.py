@@ -93,8 +93,8 @@ def test_every_sweepable_key_changes_the_run(algo):
         view = sweep.view(cfg, values)
         algorithm = registry.get(algo).make(env, view, n_iterations)
         state = algorithm.init(jax.random.PRNGKey(0))
-        for _ in range(2):
-            state, _ = algorithm.segment(state)
+        for i in range(2):
+            state, _ = algorithm.segment(state, jax.numpy.int32(i))
         out = [ravel_pytree(algorithm.params_of(state))[0]]
         if algo == "ahpso_ppo":
             init, _, phase = hybrid.make_hybrid(env, view, n_iterations)

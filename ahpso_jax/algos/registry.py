@@ -4,7 +4,8 @@ An algorithm is an `Algorithm`: `make(env, cfg, num_iterations)` returns its
 `Segments`, three pure functions the trainer (`training.py`) scans:
 
 - `init(key) -> state`: a pytree, everything the algorithm carries;
-- `segment(state) -> (state, metrics)`: one step of the outer scan, which is
+- `segment(state, index) -> (state, metrics)`: one step of the outer scan (`index`: the
+  segment's index in the run, an int32 scalar, the same for every seed: not batched), which is
   `iterations_per_segment(cfg)` PPO-sized iterations (`ppo.num_envs *
   ppo.num_steps` env steps of the learner's own each). `metrics` maps names to
   arrays `[iterations_per_segment]`; every algorithm returns `return_mean`
@@ -34,7 +35,7 @@ from ahpso_jax.errors import ConfigError
 
 class Segments(NamedTuple):
     init: Callable  # key -> state
-    segment: Callable  # state -> (state, {name: [iterations_per_segment]})
+    segment: Callable  # (state, index) -> (state, {name: [iterations_per_segment]})
     params_of: Callable  # state -> {"actor": ..., "critic": ...}
 
 
@@ -54,7 +55,7 @@ def one_iteration_segments(make_iteration: Callable) -> Callable:
     def make(env, cfg, num_iterations) -> Segments:
         init, iteration = make_iteration(env, cfg, num_iterations)
 
-        def segment(state):
+        def segment(state, index):
             state, metrics = iteration(state)
             return state, jax.tree.map(lambda x: x[None], metrics)
 
@@ -69,8 +70,8 @@ def make_hybrid_segments(env, cfg, num_iterations) -> Segments:
     interval = cfg.swarm.interval
     init, cycle, _ = hybrid.make_hybrid(env, cfg, num_iterations)
 
-    def segment(state):
-        state, metrics, phase = cycle(state)
+    def segment(state, index):
+        state, metrics, phase = cycle(state, index)
         last = jnp.arange(interval) == interval - 1
         for name, value in phase.items():
             metrics[name] = jnp.where(last, value, 0 if name in hybrid.STEP_METRICS else jnp.nan)
