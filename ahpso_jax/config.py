@@ -31,6 +31,7 @@ METHODS = ("ahpso", "pso")  # swarm.method
 ACCEPT_RULES = ("always", "verified")  # swarm.accept
 CRITIC_ADAM = ("persist", "reset")  # swarm.critic_adam
 REUSE = ("none", "ppo_batch")  # swarm.reuse
+STARTS = ("actor", "fresh")  # swarm.start
 LOGGERS = ("none", "tensorboard")
 
 
@@ -63,6 +64,9 @@ class PPOConfig:
     clip_value: bool = False  # true: PureJaxRL's clipped value loss, with its 1/2 (ppo.value_loss)
     # running mean/std of the observations, held with the networks' params (networks.normalized)
     normalize_obs: bool = False
+    # each statistics update rescales the networks' first layer so that their outputs stay what they
+    # were (networks.update_obs_norm): a policy the swarm found keeps acting as found (not the paper)
+    normalize_obs_preserve: bool = False
 
     SWEEPABLE: ClassVar[tuple] = ("lr", "gamma", "gae_lambda", "clip_eps", "ent_coef", "vf_coef", "max_grad_norm")
 
@@ -74,6 +78,8 @@ class PPOConfig:
         _require(batch % p.num_minibatches == 0,
                  f"ppo.num_minibatches={p.num_minibatches} must divide ppo.num_envs * ppo.num_steps = {batch}")
         _require(p.lr > 0, f"ppo.lr={p.lr} must be > 0")
+        _require(p.normalize_obs or not p.normalize_obs_preserve,
+                 "ppo.normalize_obs_preserve=true needs ppo.normalize_obs=true")
         _require(0 < p.gamma <= 1, f"ppo.gamma={p.gamma} must be in (0, 1]")
         _require(0 <= p.gae_lambda <= 1, f"ppo.gae_lambda={p.gae_lambda} must be in [0, 1]")
         _require(p.clip_eps > 0, f"ppo.clip_eps={p.clip_eps} must be > 0")
@@ -133,6 +139,11 @@ class SwarmConfig(_OptimiserOptions):
     accept: str = "always"  # always: theta <- gbest (Algorithm 1) | verified: only if better on fresh episodes
     accept_episodes: int = 10  # verified: episodes for gbest and for the PPO actor, the same start states
     reuse: str = "none"  # ppo_batch: the critic_episodes join the next PPO iteration's batch (docs/ahpso.md)
+    # where particles 1.. start (not the paper): actor: the PPO actor + N(0, init_scale^2) (Algorithm 1);
+    # fresh: new actors drawn by the network's initialiser, the output layer's weights x start_gain
+    start: str = "actor"
+    start_gain: float = 1.0  # fresh: 1 is the initialiser's own output gain (0.01, PPO's convention)
+    max_phases: Optional[int] = None  # phases run in the first max_phases cycles only (null: every cycle)
     # budgets (null: Algorithm 1, every phase whole but for the exact stop at the task's maximum return,
     # hybrid.search). A phase stops once gbest's fitness return reaches stop_at_return or after `patience`
     # evaluations in a row without a gbest improvement; no phase runs in a cycle whose mean training
@@ -160,6 +171,10 @@ class SwarmConfig(_OptimiserOptions):
         _require(s.critic_adam in CRITIC_ADAM,
                  f"swarm.critic_adam={s.critic_adam!r} is not a choice; valid: {', '.join(CRITIC_ADAM)}")
         _require(s.reuse in REUSE, f"swarm.reuse={s.reuse!r} is not a choice; valid: {', '.join(REUSE)}")
+        _require(s.start in STARTS, f"swarm.start={s.start!r} is not a choice; valid: {', '.join(STARTS)}")
+        _require(s.start_gain > 0, f"swarm.start_gain={s.start_gain} must be > 0")
+        _require(s.max_phases is None or s.max_phases >= 1,
+                 f"swarm.max_phases={s.max_phases} must be >= 1 (or null: a phase every cycle)")
         _require(s.reuse == "none" or s.iterations > 0,
                  f"swarm.reuse={s.reuse} needs the swarm on (swarm.iterations=0 plays no phase to reuse)")
         for key in ("stagnation_limit", "elite_streak"):

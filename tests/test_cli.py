@@ -98,6 +98,10 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     (["ddpg.noise=-0.1"], "ddpg.noise=-0.1 must be >= 0"),
     (["ddpg.actor_hidden=[]"], "ddpg.actor_hidden=[] must have at least one hidden layer"),
     (["ddpg.critic_hidden=[0]"], "ddpg.critic_hidden=[0] must be positive widths"),
+    (["swarm.start=near"], "swarm.start='near' is not a choice; valid: actor, fresh"),
+    (["swarm.start_gain=0"], "swarm.start_gain=0.0 must be > 0"),
+    (["swarm.max_phases=0"], "swarm.max_phases=0 must be >= 1"),
+    (["ppo.normalize_obs_preserve=true"], "ppo.normalize_obs_preserve=true needs ppo.normalize_obs=true"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, monkeypatch, capsys, args, message):
     """In-process (`train.main`, which the process's exit status is: `sys.exit(main())`), refused

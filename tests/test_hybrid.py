@@ -35,6 +35,12 @@ def ppo_run():
     return run(list(PPO_RUN))[1]
 
 
+@functools.cache
+def hybrid_run():
+    """The shipped hybrid on PPO_RUN's seeds and episodes: (trainer, (state, metrics, final))."""
+    return run(["algo=ahpso_ppo", *PPO_RUN[1:]])
+
+
 def make_phase(overrides):
     """(cfg, env, init, phase) for the TINY config with `overrides`, on the task with no declared
     maximum return: its phases run whole (at TINY's time limit the exact stop at the maximum,
@@ -75,7 +81,7 @@ def test_swarm_off_is_bit_identical_to_ppo():
 @pytest.mark.slow
 def test_swarm_on_changes_the_run_and_is_traced_once_with_seeds_vmapped():
     _, ppo_metrics, _ = ppo_run()
-    trainer, (state, metrics, final) = run(["algo=ahpso_ppo", *PPO_RUN[1:]])
+    trainer, (state, metrics, final) = hybrid_run()
     assert len(trainer.traces) == 1
     assert metrics["return_mean"].shape == (10, 2) and final.shape == (2, 2)
     gain = metrics["swarm_gain"]
@@ -85,6 +91,38 @@ def test_swarm_on_changes_the_run_and_is_traced_once_with_seeds_vmapped():
     for s in np.flatnonzero(improved):  # a phase that moved the actor changes the PPO iterations after it
         assert not np.array_equal(ppo_metrics["policy_loss"][5:, s], metrics["policy_loss"][5:, s])
     assert np.isnan(gain[:4]).all() and np.isfinite(gain[4]).all() and np.isfinite(gain[9]).all()
+
+
+@pytest.mark.xdist_group("ppo_run")
+@pytest.mark.slow
+def test_max_phases_runs_the_first_cycles_phases_only():
+    """`swarm.max_phases=1`: the first cycle is the shipped hybrid's, bit for bit; the second plays
+    no phase (its phase metrics NaN, no swarm step), on both vmapped seeds."""
+    _, (_, full, _) = hybrid_run()
+    _, (_, metrics, _) = run(["algo=ahpso_ppo", *PPO_RUN[1:], "swarm.max_phases=1"])
+    for k, v in full.items():
+        np.testing.assert_array_equal(v[:5], metrics[k][:5], err_msg=k)
+    assert np.isfinite(metrics["swarm_gain"][4]).all() and np.isnan(metrics["swarm_gain"][9]).all()
+    assert (metrics["env_steps_swarm_phase"][5:] == 0).all() and (full["env_steps_swarm_phase"][9] > 0).all()
+
+
+def test_a_fresh_start_is_the_initialisers_draws_with_the_output_gain():
+    """`swarm.start=fresh`: particle 0 is the PPO actor; particle i is the network initialiser's
+    draw from key i of the split, its output layer times the gain, its hidden layers untouched."""
+    cfg = config.load(["env=gymnax/MountainCarContinuous-v0", "ppo.normalize_obs=true", "network.actor_hidden=[8,8]"])
+    env = training.make_env(cfg)
+    actor = networks.make_actor(env, cfg.network, True)
+    x0 = jnp.arange(2 * 8 + 8 + 8 * 8 + 8 + 8 + 1, dtype=jnp.float32)
+    key = jax.random.PRNGKey(7)
+    start = hybrid.fresh_start(actor, env.obs_size, x0, key, 6, 3.0)
+    assert start.shape == (6, x0.shape[0])
+    np.testing.assert_array_equal(start[0], x0)
+    for i, k in enumerate(jax.random.split(key, 5)):
+        drawn, fixed = hybrid.split_fixed(actor.init(k, jnp.zeros(env.obs_size)))
+        assert set(fixed) == {"log_std", "obs_mean", "obs_var", "obs_count"}  # every particle's is the actor's
+        drawn["params"]["Dense_2"] = jax.tree.map(lambda w: 3.0 * w, drawn["params"]["Dense_2"])
+        np.testing.assert_array_equal(start[i + 1], ravel_pytree(drawn)[0])
+    assert not np.array_equal(start[1], start[2])
 
 
 def fixed_length_returns(env, actor, params, key, num_episodes, deterministic):

@@ -217,6 +217,26 @@ def test_running_observation_statistics_are_the_batches_mean_and_variance():
     np.testing.assert_allclose(networks.Critic((8,), normalize_obs=True).apply(params, obs), expect, rtol=1e-5)
 
 
+def test_preserve_keeps_each_networks_function_of_the_raw_observation():
+    """`ppo.normalize_obs_preserve`: after a statistics update the actor and the critic compute what
+    they computed before on any raw observation (to float rounding), the statistics are the plain
+    update's, and without it the same update changes both outputs."""
+    rng = np.random.default_rng(1)
+    obs = jnp.asarray(rng.normal([-0.5, 0.0, 3.0], [0.1, 0.01, 2.0], (64, 3)), jnp.float32)  # a narrow start
+    later = jnp.asarray(rng.normal([0.2, 0.0, -1.0], [0.5, 0.05, 4.0], (256, 3)), jnp.float32)
+    probe = jnp.asarray(rng.normal(0.0, 1.0, (32, 3)), jnp.float32)
+    actor = networks.Actor(hidden=(8, 8), num_actions=None, action_size=1, normalize_obs=True)
+    critic = networks.Critic((8,), normalize_obs=True)
+    for module, out in ((actor, lambda p: module.apply(p, probe)[0]), (critic, lambda p: module.apply(p, probe))):
+        params = networks.update_obs_norm(module.init(jax.random.PRNGKey(0), jnp.zeros(3)), obs)
+        params = jax.tree.map(lambda w: 30.0 * w if w.ndim == 2 else w, params)  # outputs that depend on the input
+        kept, plain = (networks.update_obs_norm(params, later, preserve) for preserve in (True, False))
+        for name in networks.OBS_NORM_PARAMS:
+            np.testing.assert_array_equal(kept["params"][name], plain["params"][name])
+        np.testing.assert_allclose(out(kept), out(params), rtol=1e-4, atol=1e-5)
+        assert np.abs(np.asarray(out(plain)) - np.asarray(out(params))).max() > 1e-2
+
+
 @pytest.mark.slow
 def test_normalize_obs_statistics_follow_the_rollouts_and_travel_with_the_policy(tmp_path):
     """A run with ppo.normalize_obs: the statistics count every rollout step, move away from the

@@ -203,10 +203,11 @@ def stop_rule(max_return: float | None, stop_at_return: float | None, patience: 
     return stop
 
 
-def search(evaluate_fitness, x0, unravel, fixed, key, swarm_cfg, episodes: int, stop):
+def search(evaluate_fitness, x0, unravel, fixed, key, swarm_cfg, episodes: int, stop, start=None):
     """Eq 6-21 from x0 (Algorithm 1's "for t <- 1 to T", `swarm.run_population`): the start is
     evaluated, then each move, the last one included, until `stop` holds; a stopped phase is the
     full phase cut short. Fitness f = -(mean return of the particle's `episodes` episodes).
+    `start` [P, D]: the particles' start positions (`fresh_start`; None: x0 + noise).
     Returns (final state, history [iterations + 1], row 0 the start, with each evaluation's env
     steps)."""
 
@@ -214,7 +215,26 @@ def search(evaluate_fitness, x0, unravel, fixed, key, swarm_cfg, episodes: int, 
         ev, real, simulated = play(evaluate_fitness, positions, unravel, fixed, k_eval, episodes)
         return -ev.returns.mean(axis=1), {"env_steps": real, "env_steps_simulated": simulated}
 
-    return swarm.run_population(fitness, x0, key, swarm_cfg, stop)
+    return swarm.run_population(fitness, x0, key, swarm_cfg, stop, start)
+
+
+def fresh_start(actor, obs_size: int, x0, key, num_particles: int, gain):
+    """`swarm.start=fresh` (not the paper): particle 0 is the PPO actor `x0`; particles 1.. are new
+    actors drawn by the network's initialiser (`actor.init`), their output layer's weights and bias
+    times `gain` (the initialiser's output gain is 0.01, so a fresh actor's actions are nearly
+    constant; a larger gain makes them depend on the observation). The swarm's part only
+    (`split_fixed`): the PPO actor's log-std and observation statistics are every particle's.
+    Returns positions [num_particles, D]."""
+
+    def draw(k):
+        swarmed, _ = split_fixed(actor.init(k, jnp.zeros(obs_size)))
+        inner = dict(swarmed["params"])
+        out = max(inner, key=lambda name: int(name.rsplit("_", 1)[1]))  # Flax's Dense_0, Dense_1, ...: the output
+        inner[out] = jax.tree.map(lambda w: gain * w, inner[out])
+        return ravel_pytree({"params": inner})[0]
+
+    fresh = jax.vmap(draw)(jax.random.split(key, num_particles - 1))
+    return jnp.concatenate([x0[None], fresh])
 
 
 def verify(evaluate_fitness, gbest, x0, unravel, fixed, key, episodes: int):
@@ -230,7 +250,8 @@ def verify(evaluate_fitness, gbest, x0, unravel, fixed, key, episodes: int):
 def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = None):
     """Returns (init, cycle, phase).
 
-    `cycle(state) -> (state, per-iteration PPO metrics [interval], phase metrics)`;
+    `cycle(state, index=0) -> (state, per-iteration PPO metrics [interval], phase metrics)`, `index`
+    the cycle's in the run (the same for every seed, so `swarm.max_phases` is a real branch);
     `phase(params, critic_opt_state, key, critic_lr) -> Phase`, `params` = {"actor", "critic"}.
     `chunk_steps`: see `evaluation.py` (None: the env's; a benchmark knob: results do not depend on it).
     """
@@ -263,8 +284,12 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         swarmed, fixed = split_fixed(params["actor"])
         x0, unravel = ravel_pytree(swarmed)
         k_search, k_verify, k_critic = jax.random.split(key, 3)
+        start = None
+        if s.start == "fresh":  # the fresh actors' key: a fold of the search's, which stays as it is
+            start = fresh_start(actor, env.obs_size, x0, jax.random.fold_in(k_search, 1), s.num_particles,
+                                s.start_gain)
         # Algorithm 1: "for t <- 1 to T do ... end"
-        final, history = search(evaluate_fitness, x0, unravel, fixed, k_search, swarm_cfg, s.episodes, stop)
+        final, history = search(evaluate_fitness, x0, unravel, fixed, k_search, swarm_cfg, s.episodes, stop, start)
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
         real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
         nan = jnp.float32(jnp.nan)
@@ -302,7 +327,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         }
         return Phase(new_params, critic_opt_state, metrics, final, history, episodes)
 
-    def cycle(state: HybridState):
+    def cycle(state: HybridState, index=0):
         # Algorithm 1: "for iteration = 1, 2, ...": rollouts, advantages, the surrogate, theta_old <- theta
         run_ppo = lambda ppo_state, n: jax.lax.scan(lambda st, _: ppo_iteration(st), ppo_state, None, n)  # noqa: E731
         if reuse:  # the cycle's first iteration trains on the last phase's episodes too (if it played any)
@@ -324,13 +349,18 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                 return result.params, result.critic_opt_state, result.metrics, result.episodes if reuse else None
 
             params = ppo_state.params
-            if s.skip_above is None:
+            if s.skip_above is None and s.max_phases is None:
                 params, critic_opt_state, phase_metrics, reused = run_phase(params, critic_opt_state)
-            else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase)
+            else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase),
+                # nor after the first max_phases cycles
                 run_phase, (_, _, shapes, _) = trace_once(run_phase, params, critic_opt_state)
                 none = {k: jnp.full((), jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0, v.dtype)
                         for k, v in shapes.items()}
-                skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
+                skip = jnp.bool_(False)
+                if s.skip_above is not None:
+                    skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
+                if s.max_phases is not None:
+                    skip = skip | (jnp.asarray(index) >= s.max_phases)
                 params, critic_opt_state, phase_metrics, reused = jax.lax.cond(
                     skip, lambda p, c: (p, c, none, nothing_to_reuse), run_phase, params, critic_opt_state)
             ppo_state = ppo_state.replace(params=params)

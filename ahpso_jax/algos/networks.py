@@ -76,17 +76,31 @@ def normalized(module: nn.Module, obs):
     return (obs - jax.lax.stop_gradient(mean)) * jax.lax.rsqrt(jax.lax.stop_gradient(var) + 1e-8)
 
 
-def update_obs_norm(params, obs):
+def update_obs_norm(params, obs, preserve: bool = False):
     """`params` (a module's, with `normalized`'s statistics) with the statistics updated by the
-    batch `obs` [..., size]: Chan et al.'s parallel mean and variance, as gym's RunningMeanStd."""
+    batch `obs` [..., size]: Chan et al.'s parallel mean and variance, as gym's RunningMeanStd.
+
+    `preserve` (`ppo.normalize_obs_preserve`): the first layer (kernel W [size, out], bias b) is
+    rescaled so that the module computes the same function of the raw observation under the new
+    statistics (Pop-Art's "preserving outputs precisely", van Hasselt et al. 2016, applied to the
+    inputs): with s = sqrt(var + 1e-8), W' = diag(s' / s) W and b' = b + ((mean' - mean) / s) W,
+    since (x - mean) / s = (s' / s) (x - mean') / s' + (mean' - mean) / s. Exact up to rounding."""
     inner = params["params"]
     batch = obs.reshape(-1, obs.shape[-1])
     b_mean, b_var, b_count = batch.mean(0), batch.var(0), jnp.float32(batch.shape[0])
     mean, var, count = inner["obs_mean"], inner["obs_var"], inner["obs_count"]
     delta, total = b_mean - mean, count + b_count
     new_var = (var * count + b_var * b_count + delta**2 * count * b_count / total) / total
-    return {**params, "params": {**inner, "obs_mean": mean + delta * b_count / total, "obs_var": new_var,
-                                 "obs_count": total}}
+    new_mean = mean + delta * b_count / total
+    out = {**inner, "obs_mean": new_mean, "obs_var": new_var, "obs_count": total}
+    if preserve:
+        first = min((name for name in inner if name.startswith("Dense_")), key=lambda n: int(n.split("_")[1]))
+        kernel, bias = inner[first]["kernel"], inner[first]["bias"]
+        scale = jnp.sqrt(var + 1e-8)
+        shift = jnp.dot((new_mean - mean) / scale, kernel, precision=jax.lax.Precision.HIGHEST)
+        out[first] = {**inner[first], "kernel": kernel * (jnp.sqrt(new_var + 1e-8) / scale)[:, None],
+                      "bias": bias + shift}
+    return {**params, "params": out}
 
 
 class Actor(nn.Module):

@@ -274,7 +274,8 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         (flat, opt_state, _, _), stats = jax.lax.scan(update_epoch, (flat, state.opt_state, batch, state.params), perms)
         params = unravel(flat)
         if p.normalize_obs:  # after the update, which used the statistics the rollout acted with
-            params = {name: networks.update_obs_norm(params[name], obs) for name in ("actor", "critic")}
+            params = {name: networks.update_obs_norm(params[name], obs, p.normalize_obs_preserve)
+                      for name in ("actor", "critic")}
         episodes = done.sum()
         metrics = {k: v.mean() for k, v in stats.items()}
         metrics["episodes"] = episodes

@@ -31,15 +31,22 @@ def algorithm(cfg):
         raise TypeError(f"config must be AHPSOConfig or PSOConfig, got {type(cfg).__name__}") from None
 
 
-def run_population(evaluate: Callable, x0: jax.Array, key, cfg, stop: Callable | None = None):
+def run_population(evaluate: Callable, x0: jax.Array, key, cfg, stop: Callable | None = None,
+                   start: jax.Array | None = None):
     """Run the swarm `cfg` configures from flat `x0` [D] (`state.run`, with its stop rule);
-    `evaluate(key, positions [P, D]) -> fitness [P]` or (fitness, info).
+    `evaluate(key, positions [P, D]) -> fitness [P]` or (fitness, info). `start` [P, D]: the
+    particles' start positions instead of `x0 + init_scale * N(0, 1)` (row 0 should be `x0`, which
+    stays gbest's start and particle 0's first evaluation).
 
     Returns (final SwarmState, history dict of [iterations + 1] arrays, row 0 the start).
     """
     algo = algorithm(cfg)
-    return run(evaluate, lambda k: algo.init(k, x0, cfg), lambda k, s: algo.move(k, s, cfg), key, cfg.iterations,
-               stop)
+
+    def init(k):
+        state = algo.init(k, x0, cfg)
+        return state if start is None else state.replace(positions=start, pbest=start)
+
+    return run(evaluate, init, lambda k, s: algo.move(k, s, cfg), key, cfg.iterations, stop)
 
 
 def minimize(fitness_fn: Callable, x0, key, cfg=AHPSOConfig()):
