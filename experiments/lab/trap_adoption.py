@@ -1,13 +1,14 @@
 """What a phase finds on a trap from fresh starts, and whether PPO keeps it (MountainCarContinuous-v0).
 
-    cd experiments && python lab/trap_adoption.py            # 5 variants x 4 seeds, ~8 min on 2 cores
+    cd experiments && python lab/trap_adoption.py            # 6 variants x 4 seeds, ~6 min on 2 cores
     python lab/trap_adoption.py --seeds 2 --variants fresh    # one variant
 
 PPO at gymnax-blines' setting (`trap_ppo.py`'s `mcc_gymnax_blines`) with `ppo.normalize_obs=true`
 (without it no fresh actor reaches the flag: the raw velocity is ~0.07). One swarm phase after PPO's
 first iteration (`swarm.interval=1 swarm.max_phases=1`), its particles 1.. fresh actors from the
 network's initialiser (`swarm.start=fresh`), then PPO alone for the rest of the 1M steps. Variants
-(`VARIANTS`): the phase alone; with `ppo.normalize_obs_preserve` (the statistics' updates keep the
+(`VARIANTS`): the phase alone; that with PPO's learning rate at 1e-9 (PPO's steps switched off:
+only the observation statistics move); with `ppo.normalize_obs_preserve` (the statistics' updates keep the
 adopted policy's function); that with PPO's learning rate at 1e-9 (PPO's steps switched off: does
 the found policy keep acting as found while only the statistics move?); that with a small initial
 log-std (the sampling policy close to the found mean); and PPO with the same settings, no swarm.
@@ -41,6 +42,7 @@ EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max
 PRESERVE = ["ppo.normalize_obs_preserve=true"]
 VARIANTS = {
     "fresh": EXPLORE,
+    "fresh_no_ppo_steps": EXPLORE + ["ppo.lr=1e-9", "total_timesteps=200000"],
     "fresh_preserve": EXPLORE + PRESERVE,
     "fresh_preserve_no_ppo_steps": EXPLORE + PRESERVE + ["ppo.lr=1e-9", "total_timesteps=200000"],
     "fresh_preserve_std0.14": EXPLORE + PRESERVE + ["network.init_log_std=-2"],
@@ -99,7 +101,6 @@ def main() -> None:
     write_csv(RESULTS / "trap_adoption.csv", ["variant", "seed", "phase_gbest_return"]
               + [f"eval_at_{i}" for i in AT] + ["final_eval_return", "best_training_return", "solved"], rows, s)
     write_md(RESULTS / "trap_adoption.md", "\n".join(lines) + "\n", s)
-    print("\n".join(lines))
 
 
 if __name__ == "__main__":
