@@ -212,6 +212,17 @@ def perturbed(figure: str, run: str) -> np.ndarray:
     return np.array([np.mean(by_seed[s]) for s in sorted(by_seed)])
 
 
+def adoption_rows(variant: str) -> list[dict]:
+    """lab/trap_adoption.py's per-seed rows of one variant."""
+    return [r for r in read_csv(RESULTS / "trap_adoption.csv")[1] if r["variant"] == variant]
+
+
+def adoption_found(variant: str) -> str:
+    """"k of n": the seeds whose phase's gbest reached the flag (a return above 90)."""
+    rows = adoption_rows(variant)
+    return f"{sum(float(r['phase_gbest_return'].rstrip('*')) > 90 for r in rows)} of {len(rows)}"
+
+
 def share(data, run: str, column: str) -> str:
     """IQM [CI] of a per-seed share column, three decimals (reproduce.py's holding tables)."""
     return "{:.3f} [{:.3f}, {:.3f}]".format(*stats.iqm_ci(data()[run][column]))
@@ -274,6 +285,12 @@ CLAIMS = [
         f"{vs_ppo(fig5, 'share_below_after_solve', fewer=True)}), and the greedy policy on "
         f"{int(fig5()['ahpso_ppo']['fell_after_solve_greedy'].sum())} of 16 against PPO's "
         f"{int(fig5()['ppo']['fell_after_solve_greedy'].sum())}")),
+    ("trap_adoption: the phase finds the flag", "docs/results.md", lambda: (
+        f"returns ~99 on its fitness episode on {adoption_found('fresh')} seeds of the first variant")),
+    ("trap_adoption: kept with PPO's steps off", "docs/results.md", lambda: (
+        "(final evaluations " + " and ".join(
+            f"{float(r['final_eval_return']):.0f}" for r in adoption_rows("fresh_preserve_no_ppo_steps")
+            if float(r["phase_gbest_return"].rstrip("*")) > 90) + ")")),
     ("robustness: cartpole's row", "docs/results.md", lambda: robustness_row("cartpole", "fig5_cartpole")),
     ("robustness: the pendulum's row", "docs/results.md", lambda: robustness_row("pendulum", "fig6_inverted_pendulum")),
     ("fig5: behind PPO given the same steps at 500k", "docs/results.md", lambda: (
