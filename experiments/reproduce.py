@@ -113,17 +113,19 @@ def run_config(env: str, overrides: list[str], seeds: int, extra: list[str]):
     return config.load([f"env={env}", f"num_seeds={seeds}", "seed=0", "progress=false"] + extra + overrides)
 
 
+def read_columns(run_dir: Path, *names: str) -> list[np.ndarray]:
+    """Columns of a finished run's metrics.csv, each as an array [iterations, seeds] (NaN where empty)."""
+    rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
+    ids = sorted({r["seed"] for r in rows}, key=int)
+    return [np.array([[float(r[name]) if r[name] != "" else np.nan for r in rows if r["seed"] == s] for s in ids]).T
+            for name in names]
+
+
 def read_curves(run_dir: Path) -> dict:
     """A finished run's metrics.csv as arrays [iterations, seeds]: training and evaluation returns
     (NaN where none), real env steps and wall-clock seconds."""
-    rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
-    ids = sorted({r["seed"] for r in rows}, key=int)
-
-    def column(name):
-        return np.array([[float(r[name]) if r[name] != "" else np.nan for r in rows if r["seed"] == s] for s in ids]).T
-
-    return {"return": column("return_mean"), "env_steps": column("env_steps"), "wall": column("wall_time_s"),
-            "eval": column("eval_return")}
+    returns, steps, wall, evals = read_columns(run_dir, "return_mean", "env_steps", "wall_time_s", "eval_return")
+    return {"return": returns, "env_steps": steps, "wall": wall, "eval": evals}
 
 
 def same_steps_budget(hybrid: dict, cfg_overrides: list[str], env: str) -> str:

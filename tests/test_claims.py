@@ -217,10 +217,22 @@ def adoption_rows(variant: str) -> list[dict]:
     return [r for r in read_csv(RESULTS / "trap_adoption.csv")[1] if r["variant"] == variant]
 
 
+def found_the_flag(row: dict) -> bool:
+    """Whether a trap_adoption row's phase found a gbest that reached the flag (a return above 90)."""
+    return float(row["phase_gbest_return"].rstrip("*")) > 90
+
+
 def adoption_found(variant: str) -> str:
-    """"k of n": the seeds whose phase's gbest reached the flag (a return above 90)."""
+    """"k of n": the seeds whose phase's gbest reached the flag."""
     rows = adoption_rows(variant)
-    return f"{sum(float(r['phase_gbest_return'].rstrip('*')) > 90 for r in rows)} of {len(rows)}"
+    return f"{sum(map(found_the_flag, rows))} of {len(rows)}"
+
+
+def vs_same_steps(data, budget: int) -> tuple[str, str, str]:
+    """AHPSO-PPO against PPO given its real env steps at a budget: (paired P, AHPSO-PPO's training
+    return IQM, ppo:same_steps')."""
+    x, y = data()["ahpso_ppo"][f"return_at_{budget}"], data()["ppo:same_steps"][f"return_at_{budget}"]
+    return paired(x, y), f"{stats.iqm(x):.0f}", f"{stats.iqm(y):.0f}"
 
 
 def share(data, run: str, column: str) -> str:
@@ -270,9 +282,7 @@ CLAIMS = [
         f"steps to hold the threshold on the pendulum "
         f"(~{ratio(fig5()['ahpso_ppo']['env_steps_stay20_475'], fig5()['ppo']['env_steps_stay20_475'])}x on cartpole")),
     ("fig6: behind PPO given the same steps at 150k", "docs/results.md", lambda: (
-        f"(P = {paired(fig6()['ahpso_ppo']['return_at_150000'], fig6()['ppo:same_steps']['return_at_150000'])}: "
-        f"a training return of {stats.iqm(fig6()['ahpso_ppo']['return_at_150000']):.0f} against "
-        f"{stats.iqm(fig6()['ppo:same_steps']['return_at_150000']):.0f})")),
+        "(P = {0}: a training return of {1} against {2})".format(*vs_same_steps(fig6, 150_000)))),
     ("fig6: the hybrid's real steps per seed", "docs/results.md", lambda: (
         f"from 6,002,080 to {np.mean(fig6()['ahpso_ppo']['env_steps_total']):,.0f}")),
     ("confirm: Pendulum-v1's evaluation at B, lean", "docs/results.md", lambda: (
@@ -290,13 +300,11 @@ CLAIMS = [
     ("trap_adoption: kept with PPO's steps off", "docs/results.md", lambda: (
         "(final evaluations " + " and ".join(
             f"{float(r['final_eval_return']):.0f}" for r in adoption_rows("fresh_preserve_no_ppo_steps")
-            if float(r["phase_gbest_return"].rstrip("*")) > 90) + ")")),
+            if found_the_flag(r)) + ")")),
     ("robustness: cartpole's row", "docs/results.md", lambda: robustness_row("cartpole", "fig5_cartpole")),
     ("robustness: the pendulum's row", "docs/results.md", lambda: robustness_row("pendulum", "fig6_inverted_pendulum")),
     ("fig5: behind PPO given the same steps at 500k", "docs/results.md", lambda: (
-        f"({stats.iqm(fig5()['ahpso_ppo']['return_at_500000']):.0f} against "
-        f"{stats.iqm(fig5()['ppo:same_steps']['return_at_500000']):.0f}, "
-        f"P = {paired(fig5()['ahpso_ppo']['return_at_500000'], fig5()['ppo:same_steps']['return_at_500000'])})")),
+        "({1} against {2}, P = {0})".format(*vs_same_steps(fig5, 500_000)))),
     ("README: the hybrid falls after solving", "README.md", lambda: (
         f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]})")),
     ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),

@@ -229,7 +229,7 @@ def fresh_start(actor, obs_size: int, x0, key, num_particles: int, gain):
     def draw(k):
         swarmed, _ = split_fixed(actor.init(k, jnp.zeros(obs_size)))
         inner = dict(swarmed["params"])
-        out = max(inner, key=lambda name: int(name.rsplit("_", 1)[1]))  # Flax's Dense_0, Dense_1, ...: the output
+        out = networks.dense_layers(inner)[-1]  # the output layer
         inner[out] = jax.tree.map(lambda w: gain * w, inner[out])
         return ravel_pytree({"params": inner})[0]
 

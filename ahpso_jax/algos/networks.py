@@ -76,6 +76,11 @@ def normalized(module: nn.Module, obs):
     return (obs - jax.lax.stop_gradient(mean)) * jax.lax.rsqrt(jax.lax.stop_gradient(var) + 1e-8)
 
 
+def dense_layers(inner: dict) -> list[str]:
+    """The names of a module's Dense layers (Flax's `Dense_0`, `Dense_1`, ...) in order, input first."""
+    return sorted((name for name in inner if name.startswith("Dense_")), key=lambda name: int(name.split("_")[1]))
+
+
 def update_obs_norm(params, obs, preserve: bool = False):
     """`params` (a module's, with `normalized`'s statistics) with the statistics updated by the
     batch `obs` [..., size]: Chan et al.'s parallel mean and variance, as gym's RunningMeanStd.
@@ -94,7 +99,7 @@ def update_obs_norm(params, obs, preserve: bool = False):
     new_mean = mean + delta * b_count / total
     out = {**inner, "obs_mean": new_mean, "obs_var": new_var, "obs_count": total}
     if preserve:
-        first = min((name for name in inner if name.startswith("Dense_")), key=lambda n: int(n.split("_")[1]))
+        first = dense_layers(inner)[0]
         kernel, bias = inner[first]["kernel"], inner[first]["bias"]
         scale = jnp.sqrt(var + 1e-8)
         shift = jnp.dot((new_mean - mean) / scale, kernel, precision=jax.lax.Precision.HIGHEST)

@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from ahpso_jax import host_devices, stats  # noqa: E402
 from ahpso_jax.run.run_dir import forward_fill  # noqa: E402
-from reproduce import train  # noqa: E402
+from reproduce import read_columns, train  # noqa: E402
 from trap_ppo import SETTINGS, THRESHOLD  # noqa: E402
 
 TASK, BLINES = SETTINGS["mcc_gymnax_blines"][:2]
@@ -51,16 +51,6 @@ VARIANTS = {
 EVAL_EVERY = 10
 AT = (10, 20, 50)  # PPO iterations whose evaluation the table shows
 HOLD = 5
-
-
-def column(run_dir: Path, name: str) -> np.ndarray:
-    """One metrics.csv column as [iterations, seeds] (NaN where empty)."""
-    from common import read_csv
-
-    _, rows = read_csv(run_dir / "metrics.csv")
-    seeds = sorted({int(r["seed"]) for r in rows})
-    return np.array([[float(r[name]) if r.get(name, "") != "" else np.nan for r in rows if int(r["seed"]) == s]
-                     for s in seeds]).T
 
 
 def main() -> None:
@@ -88,8 +78,10 @@ def main() -> None:
             print(name, flush=True)
             run_dir = Path(work) / name
             summary, curves = train(TASK, BASE + VARIANTS[name], args.seeds, [f"eval_every={EVAL_EVERY}"], run_dir)
-            best = column(run_dir, "swarm_best_return")[0] if name != "ppo_preserve" else np.full(args.seeds, np.nan)
-            gain = column(run_dir, "swarm_gain")[0] if name != "ppo_preserve" else np.full(args.seeds, np.nan)
+            if name == "ppo_preserve":  # no phase
+                best = gain = np.full(args.seeds, np.nan)
+            else:  # the phase's metrics: the first cycle's (and only) iteration
+                best, gain = (c[0] for c in read_columns(run_dir, "swarm_best_return", "swarm_gain"))
             solved = stats.first_sustained(forward_fill(curves["return"]), THRESHOLD[TASK], HOLD) >= 0
             for seed in range(args.seeds):
                 evals = [curves["eval"][i - 1, seed] for i in AT] + [summary["final_return"][seed]]
