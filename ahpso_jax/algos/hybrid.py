@@ -61,6 +61,11 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   their return, so their advantages would be biased upward; the other
   particles' episodes are another policy's (greedy ones have no density for an
   importance ratio). docs/ahpso.md says more.
+- leaving PPO's basin (not the paper; off by default): `swarm.start=fresh` starts particles 1..
+  as new actors from the network's initialiser (output layer x `swarm.start_gain`; `fresh_start`),
+  and `swarm.max_phases` runs phases in the first N cycles only (the cycle's index is the scan's,
+  the same for every seed: a real branch under vmap). docs/ahpso.md and docs/results.md ("A phase
+  from fresh starts finds the flag") say what they found.
 - Adam's moments of PPO's optimiser are kept: gbest sits within a few swarm
   steps of the PPO actor (velocities and the mutation's jumps clipped to
   `swarm.v_max` a step), so the moment estimates still describe the local
