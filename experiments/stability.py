@@ -17,11 +17,17 @@ for the hybrids so a seed reruns alone to the same run):
 - `ahpso_ppo:stochastic`: fitness from the sampling policy (`swarm.deterministic=false`);
 - `ahpso_ppo:episodes4`: fitness from 4 episodes, not 1 (`swarm.episodes=4`): no gbest chosen
   on one lucky start state;
-- `ahpso_ppo:critic_episodes16`: the critic's step after each phase on 16 fresh episodes, not 4.
+- `ahpso_ppo:critic_episodes16`: the critic's step after each phase on 16 fresh episodes, not 4;
+- `ahpso_ppo:stochastic_verified`: the sampling policy's fitness, and gbest adopted only if its
+  sampling policy beats the PPO actor's on 10 fresh episodes (no gbest chosen on lucky draws);
+- `ahpso_ppo:stochastic_episodes4`: the sampling policy's fitness over 4 episodes;
+- `ahpso_ppo:skip_above450`: no phase in a cycle whose PPO training return is at or above 450.
 
 The last three are candidate fixes for the hybrid's falls after solving, each a rule Algorithm 1
 leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
-`ahpso_ppo:episodes4,ahpso_ppo:critic_episodes16 --out results/stability_candidates`).
+`ahpso_ppo:episodes4,ahpso_ppo:critic_episodes16 --out results/stability_candidates`); the second
+round follows the first's lead, the sampling policy (`--runs ppo,ahpso_ppo:stochastic_verified,`
+`ahpso_ppo:stochastic_episodes4,ahpso_ppo:skip_above450 --out results/stability_candidates2`).
 
 For each seed it reports, over the PPO iterations after the seed's *own* first solve (its first
 training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
@@ -64,6 +70,9 @@ RUNS = {
     "ahpso_ppo:stochastic": HYBRID + ["swarm.deterministic=false"],
     "ahpso_ppo:episodes4": HYBRID + ["swarm.episodes=4"],
     "ahpso_ppo:critic_episodes16": HYBRID + ["swarm.critic_episodes=16"],
+    "ahpso_ppo:stochastic_verified": HYBRID + ["swarm.deterministic=false", "swarm.accept=verified"],
+    "ahpso_ppo:stochastic_episodes4": HYBRID + ["swarm.deterministic=false", "swarm.episodes=4"],
+    "ahpso_ppo:skip_above450": HYBRID + ["swarm.skip_above=450"],
 }
 QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2"]
