@@ -307,6 +307,9 @@ CLAIMS = [
         "({1} against {2}, P = {0})".format(*vs_same_steps(fig5, 500_000)))),
     ("README: the hybrid falls after solving", "README.md", lambda: (
         f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]})")),
+    ("README: the best rule tried still falls", "README.md", lambda: (
+        f"none fixes it: {fell('ahpso_ppo:stochastic_verified', 'stability_candidates2').split()[0]} of 16 seeds "
+        "still fall")),
     ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),
     ("stability: the shipped hybrid", "docs/results.md", lambda: (
         "| ahpso_ppo (shipped) | " + stability_row("ahpso_ppo").replace(fell("ahpso_ppo"), f"**{fell('ahpso_ppo')}**", 1))),
@@ -316,6 +319,9 @@ CLAIMS = [
     *((f"stability: candidate {run}", "docs/results.md",
        functools.partial(lambda run: f"| {run} | " + stability_row(run, "stability_candidates"), run))
       for run in ("ahpso_ppo:stochastic", "ahpso_ppo:episodes4", "ahpso_ppo:critic_episodes16")),
+    *((f"stability: second-round candidate {run}", "docs/results.md",
+       functools.partial(lambda run: f"| {run} | " + stability_row(run, "stability_candidates2"), run))
+      for run in ("ahpso_ppo:stochastic_verified", "ahpso_ppo:stochastic_episodes4", "ahpso_ppo:skip_above450")),
     ("stability: from iteration 60 on", "docs/results.md", late_falls),
     ("stability: the greedy policy holds", "docs/results.md", greedy_holds),
     ("trap: Rejax's setting", "docs/results.md", lambda: "MountainCarContinuous-v0 | " + trap_row("mcc_rejax")),
@@ -342,11 +348,12 @@ CLAIMS = [
 
 
 def test_the_candidate_study_reran_ppo_and_the_hybrid_to_the_same_numbers():
-    """The candidates' study (a later commit, the same seeds and configs) gives PPO's and the
-    shipped hybrid's per-seed numbers of the main stability study, bit for bit."""
-    for run in ("ppo", "ahpso_ppo"):
-        for key, value in stability()[run].items():
-            np.testing.assert_array_equal(stability("stability_candidates")[run][key], value, err_msg=f"{run} {key}")
+    """The candidates' studies (later commits, the same seeds and configs) give PPO's (and the
+    first round the shipped hybrid's) per-seed numbers of the main stability study, bit for bit."""
+    for study, runs in (("stability_candidates", ("ppo", "ahpso_ppo")), ("stability_candidates2", ("ppo",))):
+        for run in runs:
+            for key, value in stability()[run].items():
+                np.testing.assert_array_equal(stability(study)[run][key], value, err_msg=f"{study} {run} {key}")
 
 
 def test_verified_acceptance_changed_no_seeds_curve():
