@@ -14,6 +14,7 @@ is printed).
 from __future__ import annotations
 
 import contextlib
+import functools
 import shutil
 import signal
 import sys
@@ -168,12 +169,14 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
     n_segments = trainer.num_segments
 
     t0 = time.perf_counter()
-    options = compiler_options()
-    carry = jax.jit(trainer.init).lower(keys).compile(options)(keys)
+    # each program compiled, or loaded whole where a run of the same config stored it (compile_cache.py)
+    compile = functools.partial(compile_cache.compiled, identity=checkpoint_lib.fingerprint(cfg),
+                                options=compiler_options(), folder=compile_cache.programs_dir())
+    carry = compile("init", trainer.init, (keys,))(keys)
     # the carry is donated: each call's state is written over the last one's
     i32 = jnp.int32(0)
-    run_chunk = jax.jit(trainer.run_chunk, donate_argnums=0).lower(carry, i32, i32).compile(options)
-    finish = jax.jit(trainer.finish).lower(carry, keys).compile(options)
+    run_chunk = compile("chunk", trainer.run_chunk, (carry, i32, i32), donate_argnums=(0,))
+    finish = compile("finish", trainer.finish, (carry, keys))
     compile_time = time.perf_counter() - t0
 
     history = History(trainer.num_iterations, n_segments, trainer.num_rows, trainer.steps_per_iteration)

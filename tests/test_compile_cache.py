@@ -1,0 +1,74 @@
+"""compile_cache.compiled: a stored program loads whole in a new process and computes what the
+compiled one does; an entry that does not match or does not load is reported and compiled again."""
+
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ahpso_jax import compile_cache
+
+OPTIONS = {}
+
+
+def f(x, key):
+    """A QR (LAPACK's kernels: what a stored init program calls) and a random draw."""
+    q, r = jnp.linalg.qr(x)
+    return q @ r + jax.random.normal(key, x.shape)
+
+
+ARGS = (jnp.arange(9.0).reshape(3, 3) + jnp.eye(3), jax.random.PRNGKey(3))
+
+
+def compiled(folder, args=ARGS, identity="cfg"):
+    return compile_cache.compiled("f", f, args, identity=identity, options=OPTIONS, folder=folder)
+
+
+def test_a_stored_program_is_loaded_in_a_new_process_and_computes_the_same(tmp_path):
+    want = np.asarray(compiled(tmp_path)(*ARGS))
+    assert len(list(tmp_path.glob("f-*.bin"))) == 1
+    script = (f"import sys; sys.path.insert(0, {str(__file__.rsplit('/', 1)[0])!r})\n"
+              "import numpy as np, test_compile_cache as t\n"
+              "from pathlib import Path\n"
+              "calls = []\n"
+              "t.f = lambda *a: calls.append(1)  # loaded, f is never traced\n"
+              f"out = t.compiled(Path({str(tmp_path)!r}))(*t.ARGS)\n"
+              "assert not calls\n"
+              "np.save(sys.argv[1], np.asarray(out))\n")
+    result = subprocess.run([sys.executable, "-c", script, str(tmp_path / "out.npy")], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "compile_cache" not in result.stderr
+    np.testing.assert_array_equal(np.load(tmp_path / "out.npy"), want)
+
+
+def test_other_arguments_or_another_config_are_another_entry(tmp_path):
+    compiled(tmp_path)
+    compiled(tmp_path, (jnp.ones((4, 4)), ARGS[1]))
+    compiled(tmp_path, identity="another cfg")
+    assert len(list(tmp_path.glob("f-*.bin"))) == 3
+
+
+def test_a_corrupt_or_foreign_entry_is_reported_in_one_line_and_compiled_again(tmp_path, capsys):
+    want = np.asarray(compiled(tmp_path)(*ARGS))
+    (path,) = tmp_path.glob("f-*.bin")
+    good = path.read_bytes()
+    path.write_bytes(good[:-100])  # truncated
+    np.testing.assert_array_equal(compiled(tmp_path)(*ARGS), want)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "checksum does not match" in err and "compiling f again" in err
+    assert path.read_bytes() == good  # stored over, whole
+    other = tmp_path / "other"
+    compiled(other, identity="another cfg")
+    (foreign,) = other.glob("f-*.bin")
+    path.write_bytes(foreign.read_bytes())  # a valid entry of another program under this key's name
+    np.testing.assert_array_equal(compiled(tmp_path)(*ARGS), want)
+    assert "stored for another program" in capsys.readouterr().err
+
+
+def test_no_folder_no_store(tmp_path):
+    np.testing.assert_array_equal(compiled(None)(*ARGS), compiled(tmp_path)(*ARGS))
+    assert compile_cache.programs_dir() == (None if not jax.config.jax_compilation_cache_dir
+                                            else compile_cache.Path(jax.config.jax_compilation_cache_dir) / "programs")
