@@ -11,7 +11,8 @@
    lower each program (`jax.jit(f).lower`) and to compile it (`.compile`): the init, the chunk
    program, the final evaluation. Tracing is paid again on a cached run; compiling is not.
 
-Writes `results/bench_startup.md`.
+Writes `results/bench_startup.md` (other overrides than the default: `bench_startup_<overrides>.md`,
+e.g. `bench_startup_algo-ppo.md`).
 """
 
 from __future__ import annotations
@@ -108,7 +109,9 @@ def main() -> None:
     lines += ["", "The first compile, program by program (this process, no cache):", "",
               "| program | trace + lower s | compile s |", "|---|---|---|"]
     lines += [f"| {name} | {lower:.1f} | {compile_s:.1f} |" for name, lower, compile_s in rows]
-    write_md(RESULTS / "bench_startup.md", "\n".join(lines), s)
+    name = "bench_startup" + "".join("_" + o.replace("=", "-").replace("/", "-") for o in opts.overrides
+                                     if o != "env=inverted_pendulum")
+    write_md(RESULTS / f"{name}.md", "\n".join(lines), s)
 
 
 if __name__ == "__main__":
