@@ -122,7 +122,7 @@ def compiled(name: str, fn: Callable, args: Sequence, *, identity: str, options:
     loaded from `folder` where a run before stored it under the same `program_key` (then `fn` is
     not traced). A stored entry that fails its checksum, does not load or takes other arguments
     is reported in one line on stderr and compiled again (and stored over). `folder` None, or
-    several processes: compiled, not stored."""
+    several processes, or a program JAX's persistent cache supplied: compiled, not stored."""
     import jax
     from jax.experimental import serialize_executable
 
@@ -139,7 +139,10 @@ def compiled(name: str, fn: Callable, args: Sequence, *, identity: str, options:
         except Exception as err:  # noqa: BLE001  (any failure: the entry is not used)
             print(f"compile_cache: {path} is unusable ({type(err).__name__}: {err}); compiling {name} again",
                   file=sys.stderr)
+    hits = _jax_cache_hits()
     program = compile_it()
+    if _jax_cache_hits() != hits:  # loaded from JAX's persistent cache: serialised again, such an
+        return program  # executable lacks its kernels ("Function ... not found" when loaded); not stored
     try:
         blob, in_tree, out_tree = serialize_executable.serialize(program)
     except (ValueError, NotImplementedError) as err:
@@ -151,6 +154,26 @@ def compiled(name: str, fn: Callable, args: Sequence, *, identity: str, options:
     tmp.write_bytes(hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload)
     os.replace(tmp, path)  # whole or not at all: a reader never sees half an entry
     return program
+
+
+_HITS = [0]
+
+
+@functools.cache
+def _count_jax_cache_hits() -> None:
+    import jax
+
+    def count(event: str, **_):
+        if event == "/jax/compilation_cache/cache_hits":
+            _HITS[0] += 1
+
+    jax.monitoring.register_event_listener(count)
+
+
+def _jax_cache_hits() -> int:
+    """Programs this process has loaded from JAX's persistent cache so far."""
+    _count_jax_cache_hits()
+    return _HITS[0]
 
 
 @functools.cache

@@ -72,3 +72,25 @@ def test_no_folder_no_store(tmp_path):
     np.testing.assert_array_equal(compiled(None)(*ARGS), compiled(tmp_path)(*ARGS))
     assert compile_cache.programs_dir() == (None if not jax.config.jax_compilation_cache_dir
                                             else compile_cache.Path(jax.config.jax_compilation_cache_dir) / "programs")
+
+
+def test_a_program_from_jaxs_persistent_cache_is_not_stored(tmp_path):
+    """Serialised again, an executable JAX loaded from its own cache lacks its kernels (a new
+    process that loads it fails with "Function ... not found"): such a program is used, not stored."""
+    script = (f"import sys; sys.path.insert(0, {str(__file__.rsplit('/', 1)[0])!r})\n"
+              "import jax, numpy as np, test_compile_cache as t\n"
+              "from pathlib import Path\n"
+              f"jax.config.update('jax_compilation_cache_dir', {str(tmp_path / 'xla')!r})\n"
+              "jax.config.update('jax_persistent_cache_min_compile_time_secs', 0)\n"
+              "jax.config.update('jax_persistent_cache_min_entry_size_bytes', 0)\n"
+              "folder = Path(sys.argv[1]) if len(sys.argv) > 1 else None\n"
+              "print(np.asarray(t.compiled(folder)(*t.ARGS)).tolist())\n")
+    env = {k: v for k, v in __import__("os").environ.items() if not k.startswith("JAX_")}
+    outs = []
+    for args in ([], [str(tmp_path / "programs")]):  # compiled into JAX's cache; then loaded from it
+        result = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, timeout=120,
+                                env=env)
+        assert result.returncode == 0, result.stderr[-2000:]
+        outs.append(result.stdout)
+    assert outs[0] == outs[1] and list((tmp_path / "xla").iterdir())  # JAX's cache holds it
+    assert not (tmp_path / "programs").exists()
