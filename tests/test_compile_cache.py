@@ -1,12 +1,15 @@
 """compile_cache.compiled: a stored program loads whole in a new process and computes what the
 compiled one does; an entry that does not match or does not load is reported and compiled again."""
 
+import csv
+import json
 import subprocess
 import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ahpso_jax import compile_cache
 
@@ -94,3 +97,29 @@ def test_a_program_from_jaxs_persistent_cache_is_not_stored(tmp_path):
         outs.append(result.stdout)
     assert outs[0] == outs[1] and list((tmp_path / "xla").iterdir())  # JAX's cache holds it
     assert not (tmp_path / "programs").exists()
+
+
+@pytest.mark.slow
+def test_a_second_run_of_a_config_loads_its_programs_and_gives_the_same_metrics(tmp_path):
+    """The CLI end to end, in a cache of its own: the first run compiles and stores its three
+    programs, the second loads them (in well under the first's compile time) and writes the same
+    metrics.csv but for the wall times."""
+    from conftest import cli_env
+
+    env = {k: v for k, v in cli_env().items() if not k.startswith("JAX_")}
+    args = ["algo=ahpso_ppo", "env=cartpole", "total_timesteps=5120", "swarm.iterations=2", "swarm.num_particles=4",
+            "eval_episodes=2", "progress=false", f"compile_cache={tmp_path / 'cache'}"]
+    runs = []
+    for name in ("first", "second"):
+        result = subprocess.run([sys.executable, "-m", "ahpso_jax.train", *args, f"run_dir={name}"], cwd=tmp_path,
+                                env=env, capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stderr[-2000:]
+        assert "compile_cache" not in result.stderr
+        runs.append((json.loads((tmp_path / name / "summary.json").read_text()),
+                     list(csv.DictReader(open(tmp_path / name / "metrics.csv")))))
+    assert sorted(p.name.split("-")[0] for p in (tmp_path / "cache" / "programs").iterdir()) == ["chunk", "finish", "init"]
+    (first, first_rows), (second, second_rows) = runs
+    assert second["compile_time_s"] < first["compile_time_s"] / 3
+    assert second["final_return"] == first["final_return"]
+    for a, b in zip(first_rows, second_rows, strict=True):
+        assert {k: v for k, v in a.items() if k != "wall_time_s"} == {k: v for k, v in b.items() if k != "wall_time_s"}
