@@ -120,8 +120,8 @@ def compiled(name: str, fn: Callable, args: Sequence, *, identity: str, options:
              donate_argnums: tuple = ()):
     """`jax.jit(fn, donate_argnums=...).lower(*args).compile(options)`, or the same executable
     loaded from `folder` where a run before stored it under the same `program_key` (then `fn` is
-    not traced). A stored entry that fails its checksum, does not load or takes other arguments
-    is reported in one line on stderr and compiled again (and stored over). `folder` None, or
+    not traced). A stored entry that fails its checksum, was stored for another program or does
+    not load is reported in one line on stderr and compiled again (and stored over). `folder` None, or
     several processes, or a program JAX's persistent cache supplied: compiled, not stored."""
     import jax
     from jax.experimental import serialize_executable
@@ -135,7 +135,7 @@ def compiled(name: str, fn: Callable, args: Sequence, *, identity: str, options:
     path = folder / f"{name}-{key[:32]}.bin"
     if path.is_file():
         try:
-            return _load(path, key, args)
+            return _load(path, key)
         except Exception as err:  # noqa: BLE001  (any failure: the entry is not used)
             print(f"compile_cache: {path} is unusable ({type(err).__name__}: {err}); compiling {name} again",
                   file=sys.stderr)
@@ -187,7 +187,7 @@ def _register_lapack() -> None:
     jax.jit(jnp.linalg.qr).lower(jnp.zeros((2, 2), jnp.float32))
 
 
-def _load(path: Path, key: str, args: Sequence):
+def _load(path: Path, key: str):
     import jax
     from jax.experimental import serialize_executable
 
@@ -198,10 +198,8 @@ def _load(path: Path, key: str, args: Sequence):
     if hashlib.sha256(payload).hexdigest().encode() != digest:
         raise ValueError("its checksum does not match")
     stored_key, blob, in_tree, out_tree, device_ids = pickle.load(io.BytesIO(payload))
-    if stored_key != key:
+    if stored_key != key:  # the key holds the arguments' tree and shapes: another program's entry
         raise ValueError("it was stored for another program")
-    if in_tree != jax.tree.structure((tuple(args), {})):
-        raise ValueError("it takes other arguments")
     by_id = {d.id: d for d in jax.devices()}
     return serialize_executable.deserialize_and_load(blob, in_tree, out_tree,
                                                      execution_devices=[by_id[i] for i in device_ids])
