@@ -24,7 +24,7 @@ import jax
 import pytest
 
 from ahpso_jax import config, host_devices, training
-from conftest import ROOT
+from conftest import OPT_LEVEL_FLAG, ROOT
 
 ACTORS = ("[64]", "[64,64]")
 BUDGET = {  # the smallest run of each algorithm: the init program does not depend on the budget
@@ -75,6 +75,7 @@ def test_no_hang_where_it_hung(rows, seeds):
         print("init done", flush=True)
     """)
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS",) + host_devices.THREADS}
+    env["XLA_FLAGS"] = OPT_LEVEL_FLAG  # the driver sets the device count for its rows, as the CLI does
     try:
         result = subprocess.run([sys.executable, "-c", driver], cwd=ROOT, capture_output=True, text=True,
                                 timeout=300, env=env)

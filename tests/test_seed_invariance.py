@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from ahpso_jax import config, training
+from conftest import OPT_LEVEL_FLAG
 
 TINY = {"ppo": ["total_timesteps=4096"],
         "ahpso_ppo": ["total_timesteps=4096", "swarm.num_particles=4", "swarm.iterations=2"],
@@ -77,7 +78,7 @@ print(json.dumps([len(jax.devices()), [[r[0]["policy_loss"].tolist(), r[2].tolis
 @pytest.mark.slow
 def test_eight_seeds_on_one_or_four_devices_are_their_solo_runs(devices):
     solo = _solo_runs("ppo", 8)
-    env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
+    env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices} {OPT_LEVEL_FLAG}"}
     result = subprocess.run([sys.executable, "-c", WORKER.format(tests=os.path.dirname(__file__))], env=env,
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]

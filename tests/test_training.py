@@ -2,14 +2,22 @@
 
 import csv
 import dataclasses
+import os
 
 import jax
 import numpy as np
 import pytest
 
 from ahpso_jax import config, envs, training
+from conftest import OPT_LEVEL_FLAG
 
 TINY = ["algo=ppo", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "ppo.num_steps=32", "eval_episodes=2"]
+
+
+def test_the_suite_compiles_at_the_clis_optimisation_level():
+    """conftest's XLA flag is the CLI's compiler option: in-process programs are the ones users run."""
+    (name, value), = training.compiler_options().items()
+    assert OPT_LEVEL_FLAG == f"--{name}={value}" and OPT_LEVEL_FLAG in os.environ["XLA_FLAGS"].split()
 
 
 def run_tiny(*overrides):
