@@ -212,6 +212,8 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
         watched.append(sinks.CsvSink(run_dir / "metrics.csv", seeds, swept))
         if cfg.logger == "tensorboard":
             watched.append(sinks.TensorBoardSink(run_dir, history.iterations_done))
+    if main:
+        run_dir_lib.preload_plotting()  # the imports of this process are done: the run's loop imports nothing
     t_resumed, elapsed_before = time.perf_counter(), history.elapsed()
     calls = Calls(trainer.segments_per_chunk, n_segments, cfg.checkpoint_every if checkpointing else 0, t_resumed)
     diverged = False  # warned once a run

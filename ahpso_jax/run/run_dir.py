@@ -19,10 +19,12 @@ is a complete run, and a directory with it never looks like one.
 from __future__ import annotations
 
 import csv
+import importlib
 import json
 import os
 import socket
 import sys
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -226,6 +228,13 @@ def forward_fill(x: np.ndarray) -> np.ndarray:
             else:
                 last = x[i, j]
     return x
+
+
+def preload_plotting() -> None:
+    """Import matplotlib (~1.3 s here) on a background thread while the run computes, so that
+    `plot_learning_curve` at its end does not wait for it: the device's work leaves Python's lock
+    free (a second run of `algo=ppo env=inverted_pendulum` trains in ~3 s)."""
+    threading.Thread(target=importlib.import_module, args=("matplotlib.figure",), daemon=True).start()
 
 
 def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: str) -> None:
