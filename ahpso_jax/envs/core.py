@@ -91,7 +91,10 @@ class Env:
         return None if self.max_step_reward is None else self.max_step_reward * self.max_episode_steps
 
     def reset(self, key: jax.Array) -> EnvState:
+        """A start state, with no weakly typed leaf (gymnax's `time=0` is one): a stepped state has
+        none, so a jitted function called again on its own output does not compile again."""
         core, obs = self.core_reset(key)
+        core = jax.tree.map(lambda x: jnp.asarray(x, jnp.asarray(x).dtype), core)
         return EnvState(core, obs, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
 
     def step(self, key: jax.Array, state: EnvState, action: jax.Array) -> tuple[EnvState, StepOutput]:
