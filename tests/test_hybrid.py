@@ -293,21 +293,26 @@ def test_the_critic_update_is_the_hand_computed_one_on_fresh_episodes_of_the_ado
         assert int(result.metrics["env_steps_swarm_phase"]) == search_steps + int(ev.lengths.sum())
 
 
+@pytest.mark.xdist_group("tiny_cycle")
 @pytest.mark.slow
 def test_the_critic_learns_at_ppos_learning_rate_of_the_moment():
     """In a run, the phase's critic steps take PPO's annealed learning rate at the end of the cycle
-    (here: a critic learning rate of 0 at the last cycle leaves the critic as PPO left it)."""
+    (here: a critic learning rate of 0 at the last cycle leaves the critic as PPO left it). The
+    plain cycle is test_skip_above's and test_reuse's program: compiled once (the cache)."""
     cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100"])
-    init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 5)  # one cycle: the schedule ends at 0
-    on, _, metrics = jax.jit(cycle)(init(jax.random.PRNGKey(4)))
+    init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)  # two cycles: the schedule ends at 0
+    cycle = jax.jit(cycle)
+    first, _, _ = cycle(init(jax.random.PRNGKey(4)))
+    on, _, metrics = cycle(first)
     cfg_off = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.critic_update=false"])
-    init_off, cycle_off, _ = hybrid.make_hybrid(training.make_env(cfg_off), cfg_off, 5)
-    off, _, _ = jax.jit(cycle_off)(init_off(jax.random.PRNGKey(4)))
+    _, cycle_off, _ = hybrid.make_hybrid(training.make_env(cfg_off), cfg_off, 10)
+    off, _, _ = jax.jit(cycle_off)(first)  # the last cycle from the same state, without the critic's steps
     assert np.isfinite(float(metrics["swarm_value_loss"]))
     # equal up to float noise (two programs compile PPO's part apart); a step at any learning rate the
     # run uses (1e-3 here) moves the weights by ~1e-4 or more
     np.testing.assert_allclose(ravel_pytree(on.ppo.params["critic"])[0], ravel_pytree(off.ppo.params["critic"])[0],
                                rtol=1e-5, atol=1e-8)
+    assert not np.allclose(ravel_pytree(first.ppo.params["critic"])[0], ravel_pytree(on.ppo.params["critic"])[0])
 
 
 def test_critic_targets_bootstrap_on_truncation_only():
@@ -458,6 +463,7 @@ def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps(seed
     assert stopped["env_steps_swarm_phase"].sum() < full["env_steps_swarm_phase"].sum()  # some phase stopped
 
 
+@pytest.mark.xdist_group("tiny_cycle")  # the plain cycle compiled once for the three tests
 @pytest.mark.slow
 def test_skip_above_runs_no_phase_while_ppos_return_is_above_it():
     """`swarm.skip_above`: a cycle whose mean training return is at or above it runs no phase (the
@@ -520,6 +526,7 @@ def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_see
     assert float(unnormalised.returns.mean()) != own  # the statistics matter on these start states
 
 
+@pytest.mark.xdist_group("tiny_cycle")  # the plain cycle compiled once for the three tests
 @pytest.mark.slow
 def test_reuse_hands_the_adopted_actors_fresh_episodes_to_the_next_iteration():
     """`swarm.reuse=ppo_batch`: with nothing to reuse yet, the first cycle is the plain hybrid's bit
