@@ -27,7 +27,7 @@ from ahpso_jax import host_devices  # noqa: E402
 _USER_CPU_ENV = {k: os.environ.get(k) for k in ("XLA_FLAGS",) + host_devices.THREADS}
 host_devices.split_cpu()  # in-process runs shard their seeds over one device per core
 # every in-process program compiles at the CLI's LLVM level (training.compiler_options; XLA's
-# default, 2, computes other bits and compiles ~30% slower): the tests check the programs users run
+# default, 2, computes other bits and compiles slower): the tests check the programs users run
 OPT_LEVEL_FLAG = "--xla_backend_optimization_level=1"
 os.environ["XLA_FLAGS"] = f"{os.environ['XLA_FLAGS']} {OPT_LEVEL_FLAG}"
 

@@ -3,6 +3,7 @@ compiled one does; an entry that does not match or does not load is reported and
 
 import csv
 import json
+import os
 import subprocess
 import sys
 
@@ -88,7 +89,7 @@ def test_a_program_from_jaxs_persistent_cache_is_not_stored(tmp_path):
               "jax.config.update('jax_persistent_cache_min_entry_size_bytes', 0)\n"
               "folder = Path(sys.argv[1]) if len(sys.argv) > 1 else None\n"
               "print(np.asarray(t.compiled(folder)(*t.ARGS)).tolist())\n")
-    env = {k: v for k, v in __import__("os").environ.items() if not k.startswith("JAX_")}
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
     outs = []
     for args in ([], [str(tmp_path / "programs")]):  # compiled into JAX's cache; then loaded from it
         result = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, timeout=120,

@@ -94,7 +94,7 @@ class Env:
         """A start state, with no weakly typed leaf (gymnax's `time=0` is one): a stepped state has
         none, so a jitted function called again on its own output does not compile again."""
         core, obs = self.core_reset(key)
-        core = jax.tree.map(lambda x: jnp.asarray(x, jnp.asarray(x).dtype), core)
+        core = jax.tree.map(lambda x: jnp.asarray(x, jnp.result_type(x)), core)
         return EnvState(core, obs, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
 
     def step(self, key: jax.Array, state: EnvState, action: jax.Array) -> tuple[EnvState, StepOutput]:

@@ -231,9 +231,9 @@ def forward_fill(x: np.ndarray) -> np.ndarray:
 
 
 def preload_plotting() -> None:
-    """Import matplotlib (~1.3 s here) on a background thread while the run computes, so that
+    """Import matplotlib on a background thread while the run computes, so that
     `plot_learning_curve` at its end does not wait for it: the device's work leaves Python's lock
-    free (a second run of `algo=ppo env=inverted_pendulum` trains in ~3 s)."""
+    free (docs/performance.md, start-up)."""
     threading.Thread(target=importlib.import_module, args=("matplotlib.figure",), daemon=True).start()
 
 
