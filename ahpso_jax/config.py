@@ -22,6 +22,7 @@ from omegaconf.errors import OmegaConfBaseException
 from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.algos import registry
 from ahpso_jax.algos.networks import ACTIVATIONS
+from ahpso_jax.algos.population import BOX_SCALES, num_copiers
 from ahpso_jax import envs
 from ahpso_jax.errors import ConfigError
 from ahpso_jax.swarm.ahpso import AHPSOConfig
@@ -32,6 +33,7 @@ ACCEPT_RULES = ("always", "verified")  # swarm.accept
 CRITIC_ADAM = ("persist", "reset")  # swarm.critic_adam
 REUSE = ("none", "ppo_batch")  # swarm.reuse
 STARTS = ("actor", "fresh")  # swarm.start
+POPULATION_METHODS = ("ahpso", "pbt", "select", "random")  # population.method
 LOGGERS = ("none", "tensorboard")
 
 
@@ -238,6 +240,64 @@ class DDPGConfig:
                  f"ddpg.buffer_size={d.buffer_size} must be >= ddpg.num_envs={d.num_envs} (one vector step's writes)")
 
 
+def _default_boxes() -> dict:
+    """Each searchable PPO key's box (its scale: `population.BOX_SCALES`): wide around the usual
+    settings (CleanRL's and PureJaxRL's defaults lie inside each)."""
+    return {"lr": [1e-5, 3e-3], "ent_coef": [1e-4, 0.1], "vf_coef": [0.1, 2.0], "max_grad_norm": [0.1, 10.0],
+            "clip_eps": [0.05, 0.5], "gae_lambda": [0.8, 1.0], "gamma": [0.9, 0.999]}
+
+
+@dataclass
+class PopulationConfig:
+    """algo=pbt_ppo: a population of PPO learners whose hyperparameters move while they train
+    (algos/population.py, docs/population.md)."""
+
+    size: int = 8  # members, each a whole PPO learner; total_timesteps counts all of their steps
+    interval: int = 10  # PPO iterations between population steps
+    method: str = "ahpso"  # ahpso (a swarm moves them) | pbt (truncation + perturb) | select (copy only) | random
+    search: List[str] = field(default_factory=lambda: ["lr", "ent_coef", "clip_eps"])  # the searched PPO keys
+    boxes: Dict[str, List[float]] = field(default_factory=_default_boxes)  # [low, high] per key
+    fraction: float = 0.25  # the worst ceil(fraction * size) copy one of the as many best
+    perturb: float = 1.25  # pbt: each value times perturb or 1 / perturb
+    v_max: float = 0.2  # ahpso: the velocity clamp, in box units (a box is [0, 1] wide)
+    sigma: float = 0.1  # ahpso: the Cauchy mutation's scale (eq 21), in box units
+
+    SWEEPABLE: ClassVar[tuple] = ()
+
+    @staticmethod
+    def check(p) -> None:
+        _require(p.method in POPULATION_METHODS,
+                 f"population.method={p.method!r} is not a method; valid: {', '.join(POPULATION_METHODS)}")
+        _require(p.interval >= 1, f"population.interval={p.interval} must be >= 1")
+        least = 3 if p.method == "ahpso" else 2
+        _require(p.size >= least, f"population.size={p.size} must be >= {least}"
+                 + (" (AHPSO has three groups: GP, CP, BP)" if p.method == "ahpso" else " (one to copy, one to be copied)"))
+        _require(len(p.search) >= 1, "population.search=[] must name at least one key; valid: " + ", ".join(BOX_SCALES))
+        _require(len(set(p.search)) == len(p.search), f"population.search={list(p.search)} repeats a key")
+        for key in p.search:
+            _require(key in BOX_SCALES, f"population.search: {key!r} cannot be searched; valid: "
+                     + ", ".join(BOX_SCALES))
+        for key, box in p.boxes.items():
+            _require(key in BOX_SCALES, f"population.boxes.{key}: not a searchable key; valid: "
+                     + ", ".join(BOX_SCALES))
+            _require(len(box) == 2 and box[0] < box[1],
+                     f"population.boxes.{key}={list(box)} must be [low, high] with low < high")
+            log = BOX_SCALES[key] == "log"
+            _require(box[0] > 0 if log else box[0] >= 0,
+                     f"population.boxes.{key}={list(box)} must be {'> 0' if log else '>= 0'} (a {BOX_SCALES[key]} box)")
+            _require(key not in ("gamma", "gae_lambda") or box[1] <= (1 - 1e-9 if key == "gamma" else 1),
+                     f"population.boxes.{key}={list(box)} must lie in {'(0, 1)' if key == 'gamma' else '[0, 1]'}")
+        _require(0 < p.fraction <= 0.5, f"population.fraction={p.fraction} must be in (0, 0.5] (the worst copy "
+                 "the best: the two groups must not overlap)")
+        n_copy = num_copiers(p.size, p.fraction)
+        _require(p.method == "random" or 2 * n_copy <= p.size,
+                 f"population.fraction={p.fraction}: ceil(fraction * size) = {n_copy} copiers and as many parents "
+                 f"do not fit in population.size={p.size}")
+        _require(p.perturb > 1, f"population.perturb={p.perturb} must be > 1")
+        _require(p.v_max > 0, f"population.v_max={p.v_max} must be > 0")
+        _require(p.sigma >= 0, f"population.sigma={p.sigma} must be >= 0")
+
+
 @dataclass
 class DistributedConfig:
     """One run over several processes or hosts (run/distributed.py); the defaults: one process."""
@@ -293,6 +353,7 @@ class Config:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
+    population: PopulationConfig = field(default_factory=PopulationConfig)
     distributed: DistributedConfig = field(default_factory=DistributedConfig)
     # sweep.<key>=[a, b, ...]: a grid over SWEEPABLE keys, crossed with the seeds, in one program
     # (sweep.py); e.g. 'sweep.ppo.lr=[1e-4,3e-4,1e-3]'
@@ -390,7 +451,7 @@ def load(overrides: list[str] | None = None) -> DictConfig:
     return cfg
 
 
-GROUPS = ("ppo", "network", "swarm", "ddpg", "distributed")  # Config's fields that are groups
+GROUPS = ("ppo", "network", "swarm", "ddpg", "population", "distributed")  # Config's fields that are groups
 
 
 def _group_class(name: str):
@@ -455,5 +516,5 @@ def from_container(data: dict) -> DictConfig:
     return cfg
 
 
-__all__ = ["sweepable_keys", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "DDPGConfig", "load", "validate",
+__all__ = ["sweepable_keys", "Config", "ConfigError", "PPOConfig", "NetworkConfig", "SwarmConfig", "DDPGConfig", "PopulationConfig", "load", "validate",
            "from_container"]

@@ -101,8 +101,13 @@ class View:
 
 
 def view(cfg, values: dict):
-    """`cfg` with the swept keys in `values` (dotted name -> value, e.g. a tracer) in place."""
-    return View(cfg, values) if values else cfg
+    """`cfg` with the swept keys in `values` (dotted name -> value, e.g. a tracer) in place; a view
+    of a view holds both's values (a population member's inside a swept row)."""
+    if not values:
+        return cfg
+    if isinstance(cfg, View):
+        return View(cfg._node, {**cfg._values, **values})
+    return View(cfg, values)
 
 
 def num_settings(cfg) -> int:

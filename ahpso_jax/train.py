@@ -27,7 +27,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from ahpso_jax import compile_cache, host_devices
-from ahpso_jax.algos import registry
+from ahpso_jax.algos import population, registry
 from ahpso_jax.run import checkpoint as checkpoint_lib
 from ahpso_jax.run import distributed
 from ahpso_jax import config as config_lib
@@ -260,6 +260,11 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
                                     title=f"{cfg.algo} on {cfg.env}")
     if summary.get("sweep"):
         sweep_lib.plot(run_dir / sweep_lib.PLOT_FILE, cfg, summary["sweep"])
+    if cfg.algo == "pbt_ppo":
+        search = list(cfg.population.search)
+        run_dir_lib.plot_population(run_dir / run_dir_lib.POPULATION_PLOT, metrics, search, cfg.population.size,
+                                    {k for k in search if population.BOX_SCALES[k] == "log"},
+                                    title=f"pbt_ppo ({cfg.population.method}) on {cfg.env}")
     run_dir_lib.save_params(run_dir / run_dir_lib.PARAMS_FILE, params)
     summary["wall_time_s"] = round(time.perf_counter() - t_start, 3)
     run_dir_lib.write_summary(run_dir / "summary.json", summary)

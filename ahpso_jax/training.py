@@ -106,11 +106,13 @@ def sizes(cfg) -> tuple[int, int]:
     """(PPO iterations, env steps per PPO iteration per seed) of a run.
 
     The iterations are rounded down to whole segments (AHPSO-PPO's cycles of
-    `swarm.interval`; the learning-rate schedule uses the same count).
+    `swarm.interval`; the learning-rate schedule uses the same count). A population's iteration
+    is every member's rollout (`registry.Algorithm.steps_per_iteration`).
     """
-    steps = cfg.ppo.num_envs * cfg.ppo.num_steps
+    algo = registry.get(cfg.algo)
+    steps = algo.steps_per_iteration(cfg)
     n = cfg.total_timesteps // steps
-    return n - n % registry.get(cfg.algo).iterations_per_segment(cfg), steps
+    return n - n % algo.iterations_per_segment(cfg), steps
 
 
 def make_policy_actor(env, cfg):

@@ -28,6 +28,8 @@ RUNS = {
     "ahpso_ppo": ["algo=ahpso_ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=2",
                   "swarm.iterations=5"],
     "ddpg": ["algo=ddpg", "env=cartpole", "total_timesteps=40960", "checkpoint_every=10"],
+    "pbt_ppo": ["algo=pbt_ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=2", "population.size=4",
+                "population.interval=2"],
 }
 COMMON = ["num_seeds=2", "eval_episodes=2", "progress=false"]
 
@@ -108,7 +110,7 @@ def reference(work):
     return get
 
 
-@pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg"])
+@pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg", "pbt_ppo"])
 @pytest.mark.slow
 def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
     run = work / f"killed-{algo}"

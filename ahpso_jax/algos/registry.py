@@ -29,7 +29,8 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ahpso_jax.algos import ddpg, hybrid, networks, ppo
+from ahpso_jax.algos import ddpg, hybrid, networks, population, ppo
+from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.errors import ConfigError
 
 
@@ -46,6 +47,8 @@ class Algorithm(NamedTuple):
     iterations_per_segment: Callable = lambda cfg: 1
     unit: str = "it"
     check: Callable = lambda cfg: None
+    # real env steps of one PPO-sized iteration, per row: one rollout, or a population's N
+    steps_per_iteration: Callable = lambda cfg: cfg.ppo.num_envs * cfg.ppo.num_steps
 
 
 def one_iteration_segments(make_iteration: Callable) -> Callable:
@@ -103,6 +106,31 @@ def _check_ddpg(cfg) -> None:
                           "(no update would ever run)")
 
 
+def make_population_segments(env, cfg, num_iterations) -> Segments:
+    """A segment is `population.interval` PPO iterations of every member, then a population step."""
+    return Segments(*population.make_population(env, cfg, num_iterations))
+
+
+def _population_steps(cfg) -> int:
+    return cfg.population.size * cfg.ppo.num_envs * cfg.ppo.num_steps
+
+
+def _check_population(cfg) -> None:
+    p, batch = cfg.population, _population_steps(cfg)
+    if cfg.total_timesteps < batch * p.interval:
+        raise ConfigError(f"total_timesteps={cfg.total_timesteps} must be >= population.size * ppo.num_envs * "
+                          f"ppo.num_steps * population.interval = {batch * p.interval} (one population step; "
+                          "total_timesteps counts every member's steps)")
+    if cfg.eval_every % p.interval:
+        raise ConfigError(f"eval_every={cfg.eval_every} must be a multiple of population.interval={p.interval} "
+                          "(pbt_ppo's evaluations fall between population steps)")
+    searched = {f"ppo.{k}" for k in p.search}
+    for key in sweep_lib.swept(cfg):
+        if key in searched:
+            raise ConfigError(f"sweep.{key}: {key} is searched by the population (population.search); "
+                              "sweep another key or drop it from population.search")
+
+
 ALGORITHMS: dict[str, Algorithm] = {}
 
 
@@ -125,3 +153,5 @@ register("ahpso_ppo", Algorithm(make_hybrid_segments, _ppo_actor, ("ppo", "netwo
                                 lambda cfg: cfg.swarm.interval, "cycle", _check_hybrid))
 register("ppo", Algorithm(one_iteration_segments(ppo.make_ppo), _ppo_actor, ("ppo", "network")))
 register("ddpg", Algorithm(one_iteration_segments(ddpg.make_ddpg), ddpg.make_actor, ("ddpg",), check=_check_ddpg))
+register("pbt_ppo", Algorithm(make_population_segments, _ppo_actor, ("ppo", "network", "population"),
+                              lambda cfg: cfg.population.interval, "step", _check_population, _population_steps))

@@ -263,3 +263,41 @@ def plot_learning_curve(path: Path, returns: np.ndarray, shared: dict, title: st
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path)
+
+
+POPULATION_PLOT = "population.png"
+
+
+def plot_population(path: Path, metrics: dict, search: list[str], size: int, log_keys: set, title: str) -> None:
+    """algo=pbt_ppo: each member's searched hyperparameters against PPO iteration (seed 0's
+    population; a dot where a member copied another), and each member's fitness at each step.
+    `metrics` holds the `m<j>_<key>`, `m<j>_fitness` and `m<j>_parent` columns `[iterations, rows]`."""
+    from matplotlib.figure import Figure
+
+    x = np.arange(1, metrics[f"m0_{search[0]}"].shape[0] + 1)
+    fig = Figure(figsize=(4.2 * (len(search) + 1), 3.6), dpi=100)
+    axes = fig.subplots(1, len(search) + 1, squeeze=False)[0]
+    colors = [f"C{j % 10}" for j in range(size)]
+    for ax, key in zip(axes, search):
+        for j in range(size):
+            value, parent = metrics[f"m{j}_{key}"][:, 0], metrics[f"m{j}_parent"][:, 0]
+            ax.plot(x, value, color=colors[j], lw=1, label=f"member {j}" if key == search[0] else None)
+            copied = np.flatnonzero((parent >= 0) & (parent != j))
+            ax.scatter(x[copied], value[np.minimum(copied + 1, len(x) - 1)], s=10, color=colors[j])
+        if key in log_keys:
+            ax.set_yscale("log")
+        ax.set_xlabel("PPO iteration")
+        ax.set_title(f"ppo.{key}")
+        ax.grid(alpha=0.3)
+    ax = axes[-1]
+    for j in range(size):
+        fitness = metrics[f"m{j}_fitness"][:, 0]
+        seen = np.isfinite(fitness)
+        ax.plot(x[seen], fitness[seen], color=colors[j], lw=1)
+    ax.set_xlabel("PPO iteration")
+    ax.set_title("fitness (mean training return of the step)")
+    ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6, loc="best")
+    fig.suptitle(title + " (dots: a copy of a better member)")
+    fig.tight_layout()
+    fig.savefig(path)
