@@ -177,6 +177,9 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
     i32 = jnp.int32(0)
     run_chunk = compile("chunk", trainer.run_chunk, (carry, i32, i32), donate_argnums=(0,))
     finish = compile("finish", trainer.finish, (carry, keys))
+    # what the run saves, as one small program: a population picks its best member (op by op, each
+    # chunk's pick took ~0.1 s)
+    params_of = jax.jit(trainer.params_of)
     compile_time = time.perf_counter() - t0
 
     history = History(trainer.num_iterations, n_segments, trainer.num_rows, trainer.steps_per_iteration)
@@ -233,7 +236,7 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
                 chunk = sinks.Chunk(*history.columns(), first, last, history.segments_done, now - t_chunk)
                 for sink in watched:
                     sink.write(chunk)
-                _check_finite(history, first, last, distributed.gather(trainer.params_of(carry.state)), run_dir)
+                _check_finite(history, first, last, distributed.gather(params_of(carry.state)), run_dir)
                 if not diverged and main:
                     diverged = _warn_divergence(history, first, last)
                 if calls.checkpoint_now(history.segments_done, time.perf_counter()):
@@ -251,7 +254,7 @@ def _train(cfg, run_dir: Path | None, resume: bool, t_start: float) -> dict:
             checkpoints.close()
     train_time = elapsed_before + time.perf_counter() - t_resumed
 
-    params = distributed.gather(trainer.params_of(carry.state))  # every process takes part in a gather
+    params = distributed.gather(params_of(carry.state))  # every process takes part in a gather
     if not main:
         return {"process_id": jax.process_index(), "final_return": [float(r) for r in final_returns.mean(axis=1)]}
     metrics, shared = history.columns()

@@ -6,7 +6,7 @@
 Each run is a whole `python -m ahpso_jax.train` process (`checkpoint_every=0`, no progress bar) on
 cartpole at PPO's defaults there, timed by its own `summary.json` (`train_time_s`: the chunk calls,
 after compile). Two populations of 8 members (`num_seeds=2`, sharded over the host devices as the
-CLI shards seeds), `population.interval=10`, 102,400 env steps a member; against them the plain
+CLI shards seeds), `population.interval=10`, 204,800 env steps a member; against them the plain
 sweep of the same 16 learners: `algo=ppo`, 8 learning rates x 2 seeds, the same steps each. The
 methods: `random` (the members trained, no step: a vmapped sweep in the population's layout),
 `select` (exploit only), `pbt` and `ahpso` (exploit and explore). Rounds run every config once, in
@@ -27,7 +27,7 @@ from pathlib import Path
 
 from common import RESULTS, stamp, write_json, write_md
 
-MEMBERS, STEPS_PER_MEMBER = 8, 102_400
+MEMBERS, STEPS_PER_MEMBER = 8, 204_800
 COMMON = ["env=cartpole", "num_seeds=2", "checkpoint_every=0", "progress=false", "eval_episodes=2"]
 POPULATION = ["algo=pbt_ppo", f"population.size={MEMBERS}", "population.interval=10",
               f"total_timesteps={MEMBERS * STEPS_PER_MEMBER}"]
