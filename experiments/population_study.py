@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ahpso_jax import stats
-from common import RESULTS, png_metadata, stamp, stamp_lines, write_csv
+from common import RESULTS, png_metadata, read_csv, stamp, stamp_lines, write_csv
 
 TASKS = ("cartpole", "gymnax/Acrobot-v1", "gymnax/MountainCarContinuous-v0", "gymnax/Pendulum-v1",
          "inverted_pendulum")
@@ -122,13 +122,16 @@ def main() -> None:
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--out", default="population_study")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--table-only", action="store_true", help="rewrite table.md from <out>/per_seed.csv")
     args = parser.parse_args()
     s = stamp()
     out = RESULTS / args.out
+    if args.table_only:
+        return write_table(out, s)
     out.mkdir(parents=True, exist_ok=True)
     search = ["lr", "ent_coef", "clip_eps"]  # population.search's default
     methods = args.methods.split(",")
-    per_seed, traj, lines = [], [], []
+    per_seed, traj = [], []
     for task in args.tasks.split(","):
         b = budget(task, args.quick)
         extra = QUICK if args.quick else []
@@ -152,29 +155,41 @@ def main() -> None:
             for seed, v in enumerate(values):
                 per_seed.append([task, name, seed, f"{v:.4f}", steps[name]]
                                 + ([int(pick[seed])] if name == "ppo" else [""]))
-        lines += [f"### {task} (B = {b:,} a learner, {MEMBERS} learners: {MEMBERS * b:,} real env steps a population)",
-                  "", "| method | outcome IQM [95% CI] | P(> random search) | P(> PPO's picked seed) | real env steps |",
-                  "|---|---|---|---|---|"]
-        for name in [*methods, "ppo"]:
-            iqm, lo, hi = stats.iqm_ci(outcome[name])
-            vs = []
-            for other in ("random", "ppo"):
-                if other == name or other not in outcome:
-                    vs.append("")
-                    continue
-                p, plo, phi, _ = stats.paired_improvement(outcome[name], outcome[other])
-                vs.append(f"{p:.2f} [{plo:.2f}, {phi:.2f}]")
-            label = "ppo (N seeds, the best by training return)" if name == "ppo" else f"pbt_ppo {name}"
-            lines.append(f"| {label} | {iqm:.1f} [{lo:.1f}, {hi:.1f}] | {vs[0]} | {vs[1]} | {steps[name]:,} |")
-        lines.append("")
     write_csv(out / "per_seed.csv", ["task", "method", "seed", "outcome", "env_steps", "ppo_pick"], per_seed, s)
     write_csv(out / "trajectories.csv.gz", ["task", "method", "seed", "iteration", "member", *search, "fitness",
                                             "parent"], traj, s)
-    text = (f"# Population-based PPO: the picked learner at equal real env steps ({args.seeds} population seeds)\n\n"
-            f"`cd experiments && {s['command']}`. The outcome: the learner a user would pick by its training "
-            f"metric, on {EVAL_EPISODES} fresh deterministic episodes (the docstring says how each is picked). "
-            "P: paired over population seeds, the share where the method's outcome is higher (ties half), with a "
-            "95% bootstrap CI.\n\n" + "\n".join(lines))
+    write_table(out, s)
+
+
+def write_table(out: Path, s: dict) -> None:
+    """table.md from `out`'s per_seed.csv (`--table-only` rewrites it from the committed file)."""
+    run_stamp, rows = read_csv(out / "per_seed.csv")
+    outcome: dict = {}
+    for r in rows:
+        outcome.setdefault(r["task"], {}).setdefault(r["method"], []).append((float(r["outcome"]), int(r["env_steps"])))
+    lines = []
+    for task, by_method in outcome.items():
+        scores = {m: np.array([v for v, _ in pairs]) for m, pairs in by_method.items()}
+        steps = {m: pairs[0][1] for m, pairs in by_method.items()}
+        lines += [f"### {task} ({MEMBERS} learners, {steps['ppo']:,} real env steps a population)", "",
+                  "| method | outcome IQM [95% CI] | P(> random search) | P(> PBT's rule) | P(> PPO's picked seed) |",
+                  "|---|---|---|---|---|"]
+        for name, x in scores.items():
+            cells = []
+            for other in ("random", "pbt", "ppo"):
+                cells.append("" if other == name or other not in scores else "{:.2f} [{:.2f}, {:.2f}]".format(
+                    *stats.paired_improvement(x, scores[other])[:3]))
+            iqm, lo, hi = stats.iqm_ci(x)
+            label = "ppo (N seeds, the best by training return)" if name == "ppo" else f"pbt_ppo {name}"
+            lines.append(f"| {label} | {iqm:.1f} [{lo:.1f}, {hi:.1f}] | " + " | ".join(cells) + " |")
+        lines.append("")
+    seeds = len(next(iter(next(iter(outcome.values())).values())))
+    text = (f"# Population-based PPO: the picked learner at equal real env steps ({seeds} population seeds)\n\n"
+            f"`cd experiments && {run_stamp['command']}` (commit {run_stamp['commit'][:12]}, {run_stamp['date']}). "
+            f"The outcome: the learner a user would pick by its training metric, on {EVAL_EPISODES} fresh "
+            "deterministic episodes (the docstring says how each is picked). P: paired over population seeds, the "
+            "share where the method's outcome is higher (ties half), with a 95% bootstrap CI "
+            "(`stats.paired_improvement`).\n\n" + "\n".join(lines))
     (out / "table.md").write_text(stamp_lines(s) + text)
     print(text)
 
