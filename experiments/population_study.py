@@ -167,11 +167,14 @@ def write_table(out: Path, s: dict) -> None:
     outcome: dict = {}
     for r in rows:
         outcome.setdefault(r["task"], {}).setdefault(r["method"], []).append((float(r["outcome"]), int(r["env_steps"])))
-    lines = []
+    lines, combined = [], ["| task | method | outcome IQM [95% CI] | P(> random search) | P(> PBT's rule) | "
+                           "P(> PPO's picked seed) |", "|---|---|---|---|---|---|"]
     for task, by_method in outcome.items():
         scores = {m: np.array([v for v, _ in pairs]) for m, pairs in by_method.items()}
         steps = {m: pairs[0][1] for m, pairs in by_method.items()}
-        lines += [f"### {task} ({MEMBERS} learners, {steps['ppo']:,} real env steps a population)", "",
+        population = max(v for m, v in steps.items() if m != "ppo")
+        lines += [f"### {task} ({MEMBERS} learners; real env steps: {population:,} a population, {steps['ppo']:,} "
+                  f"PPO's {MEMBERS} seeds)", "",
                   "| method | outcome IQM [95% CI] | P(> random search) | P(> PBT's rule) | P(> PPO's picked seed) |",
                   "|---|---|---|---|---|"]
         for name, x in scores.items():
@@ -181,8 +184,11 @@ def write_table(out: Path, s: dict) -> None:
                     *stats.paired_improvement(x, scores[other])[:3]))
             iqm, lo, hi = stats.iqm_ci(x)
             label = "ppo (N seeds, the best by training return)" if name == "ppo" else f"pbt_ppo {name}"
-            lines.append(f"| {label} | {iqm:.1f} [{lo:.1f}, {hi:.1f}] | " + " | ".join(cells) + " |")
+            row = f"{label} | {iqm:.1f} [{lo:.1f}, {hi:.1f}] | " + " | ".join(cells) + " |"
+            lines.append("| " + row)
+            combined.append(f"| {task} | " + row)
         lines.append("")
+    lines += ["### All tasks in one table", ""] + combined
     seeds = len(next(iter(next(iter(outcome.values())).values())))
     text = (f"# Population-based PPO: the picked learner at equal real env steps ({seeds} population seeds)\n\n"
             f"`cd experiments && {run_stamp['command']}` (commit {run_stamp['commit'][:12]}, {run_stamp['date']}). "
