@@ -42,8 +42,9 @@ import numpy as np
 from ahpso_jax import stats
 from common import RESULTS, png_metadata, read_csv, stamp, stamp_lines, write_csv
 
-TASKS = ("cartpole", "gymnax/Acrobot-v1", "gymnax/MountainCarContinuous-v0", "gymnax/Pendulum-v1",
-         "inverted_pendulum")
+# the swarm study's tasks but Pendulum-v1: its 1M steps a learner make ~58 min a study here (8 x 8
+# learners, 5 runs, ~11 s per million real env steps); `--tasks gymnax/Pendulum-v1` runs it
+TASKS = ("cartpole", "gymnax/Acrobot-v1", "inverted_pendulum", "gymnax/MountainCarContinuous-v0")
 METHODS = ("ahpso", "pbt", "select", "random")
 MEMBERS, INTERVAL, EVAL_EPISODES = 8, 10, 32
 QUICK = ["total_timesteps=4000", "max_episode_steps=50", "ppo.num_envs=4", "ppo.num_steps=50",
@@ -155,10 +156,11 @@ def main() -> None:
             for seed, v in enumerate(values):
                 per_seed.append([task, name, seed, f"{v:.4f}", steps[name]]
                                 + ([int(pick[seed])] if name == "ppo" else [""]))
-    write_csv(out / "per_seed.csv", ["task", "method", "seed", "outcome", "env_steps", "ppo_pick"], per_seed, s)
-    write_csv(out / "trajectories.csv.gz", ["task", "method", "seed", "iteration", "member", *search, "fitness",
-                                            "parent"], traj, s)
-    write_table(out, s)
+        # after every task, so a study cut short keeps the tasks it finished
+        write_csv(out / "per_seed.csv", ["task", "method", "seed", "outcome", "env_steps", "ppo_pick"], per_seed, s)
+        write_csv(out / "trajectories.csv.gz", ["task", "method", "seed", "iteration", "member", *search, "fitness",
+                                                "parent"], traj, s)
+        write_table(out, s)
 
 
 def write_table(out: Path, s: dict) -> None:
