@@ -368,33 +368,38 @@ def test_the_doc_says_what_the_committed_data_shows(name, path, expected):
     assert " ".join(text.split()) in doc(path), f"{path} should say: {text}"
 
 
+POPULATION_STUDIES = ("population_study", "population_study_confirm")
+
+
 @functools.cache
-def population_study() -> dict:
-    """{task: {method: outcome per population seed}} of experiments/results/population_study."""
-    _, rows = read_csv(RESULTS / "population_study" / "per_seed.csv")
+def population_study(study: str = "population_study") -> dict:
+    """{task: {method: outcome per population seed}} of experiments/results/<study>."""
+    _, rows = read_csv(RESULTS / study / "per_seed.csv")
     out: dict = {}
     for r in rows:
         out.setdefault(r["task"], {}).setdefault(r["method"], []).append(float(r["outcome"]))
     return {task: {m: np.array(v) for m, v in by.items()} for task, by in out.items()}
 
 
-def population_row(task: str, method: str) -> str:
-    """One row of the population study's table as docs/results.md writes it (table.md's format)."""
-    scores = population_study()[task]
+def population_row(task: str, method: str, study: str = "population_study") -> str:
+    """One row of a population study's table as docs/results.md writes it (table.md's format)."""
+    scores = population_study(study)[task]
     x = scores[method]
     cells = ["" if other == method else paired(x, scores[other]) for other in ("random", "pbt", "ppo")]
     iqm, lo, hi = stats.iqm_ci(x)
     return f"| {iqm:.1f} [{lo:.1f}, {hi:.1f}] | " + " | ".join(cells) + " |"
 
 
-def test_the_population_tables_are_the_committed_data():
-    """Every row of docs/results.md's population tables, recomputed from per_seed.csv."""
+@pytest.mark.parametrize("study", POPULATION_STUDIES)
+def test_the_population_tables_are_the_committed_data(study):
+    """Every row of docs/results.md's population tables (the screen's, the confirmation's),
+    recomputed from their per_seed.csv."""
     text = doc("docs/results.md")
-    for task, by_method in population_study().items():
+    for task, by_method in population_study(study).items():
         for method in by_method:
             label = "ppo (N seeds, the best by training return)" if method == "ppo" else f"pbt_ppo {method}"
-            row = " ".join(f"| {task} | {label} {population_row(task, method)}".split())
-            assert row in text, f"docs/results.md should have the row: {row}"
+            row = " ".join(f"| {task} | {label} {population_row(task, method, study)}".split())
+            assert row in text, f"docs/results.md should have the row of {study}: {row}"
 
 
 STAMPED = ("commit", "command", "jax", "device", "date")
