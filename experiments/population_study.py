@@ -85,7 +85,7 @@ def trajectories(rows: list[dict], task: str, method: str, search: list[str]) ->
     """One row per member, population seed and step: its values, fitness and parent."""
     out = []
     for r in rows:
-        if not r["m0_fitness"]:
+        if r["m0_parent"] == "-1":  # not a step's last iteration
             continue
         for j in range(MEMBERS):
             out.append([task, method, int(r["seed"]), int(r["iteration"]), j, *(r[f"m{j}_{k}"] for k in search),

@@ -35,6 +35,15 @@ def test_the_box_maps_its_ends_and_back(key):
         np.testing.assert_allclose(r, r[0], rtol=1e-4)
 
 
+def test_a_step_without_a_finished_episode_keeps_the_members_last_fitness():
+    """The fitness is the mean over the iterations where episodes ended; a member with none keeps
+    its previous fitness (-inf before the first step)."""
+    nan = np.nan
+    returns = jnp.array([[10.0, nan, 30.0], [nan, nan, nan], [nan, nan, nan], [5.0, 5.0, 5.0]])
+    previous = jnp.array([1.0, 7.0, -jnp.inf, 2.0])
+    np.testing.assert_array_equal(population.step_fitness(returns, previous), [20.0, 7.0, -np.inf, 5.0])
+
+
 def one_step(cfg):
     tr = training.make_train(cfg)  # builds the env
     init, segment, _ = population.make_population(tr.env, cfg, tr.num_iterations)

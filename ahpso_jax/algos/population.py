@@ -14,8 +14,9 @@ PBT-CSO-PPO do. What each step does (`population.*`, docs/population.md):
   hyperparameters are held as box coordinates u in [0, 1] (`to_box` / `from_box`: linear, log, or
   log of 1 - x for gamma), and every method keeps them there.
 - *A population step* (after each segment of `interval` PPO iterations):
-  1. fitness: each member's mean training return over the segment's iterations (NaN-free: an
-     iteration where no episode ended does not count; none at all: -inf);
+  1. fitness: each member's mean training return over the segment's iterations (an iteration
+     where no episode ended does not count; a member none of whose episodes ended keeps its last
+     fitness, `step_fitness`);
   2. exploit (`pbt`, `select`, `ahpso`): the `ceil(fraction N)` worst copy a member drawn
      uniformly from the as many best: params (with the statistics) and Adam state, bit for bit;
      each member keeps its own envs and key;
@@ -86,6 +87,17 @@ def num_copiers(size: int, fraction: float) -> int:
     return max(1, math.ceil(fraction * size - 1e-9))
 
 
+def step_fitness(returns, previous):
+    """Each member's fitness at a population step: the mean of its training returns `[N, interval]`
+    over the iterations in which episodes ended (NaN where none did). A member none of whose
+    episodes ended in the step keeps its `previous` fitness [N] (-inf before the first): on a task
+    whose episodes can outlast a step (cartpole's 500 steps against 10 iterations x 32 steps an
+    env), a member that balances them all would otherwise rank last."""
+    seen = jnp.isfinite(returns)
+    mean = jnp.where(seen, returns, 0.0).sum(1) / jnp.maximum(seen.sum(1), 1)
+    return jnp.where(seen.any(axis=1), mean, previous)
+
+
 def swarm_config(p, num_steps: int) -> ahpso.AHPSOConfig:
     """AHPSO on the box (Table 1's coefficients; the schedules over the run's `num_steps`
     population steps)."""
@@ -150,9 +162,8 @@ def make_population(env, cfg, num_iterations: int):
     def segment(state: PopulationState, index):
         members, metrics = jax.vmap(train_member)(state.members, state.u)  # metrics [N, interval]
         returns = metrics["return_mean"]
+        fitness = step_fitness(returns, state.fitness)
         seen = jnp.isfinite(returns)
-        fitness = jnp.where(seen.any(axis=1), jnp.where(seen, returns, 0.0).sum(1) / jnp.maximum(seen.sum(1), 1),
-                            -jnp.inf)
         order = jnp.argsort(-fitness, stable=True)  # best first; ties: the lower member index
         key, k_exploit, k_explore = jax.random.split(state.key, 3)
         u, swarm, parent = state.u, state.swarm, jnp.arange(n)
