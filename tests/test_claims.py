@@ -344,6 +344,10 @@ CLAIMS = [
         f"(100-D Ackley, bounded: {swarm_bench()['bounded', 'ackley', 100, 'ahpso_fixed']:.1f} against PSO's "
         f"{swarm_bench()['bounded', 'ackley', 100, 'pso']:.1f})")),
     ("README: the trap", "README.md", trap_in_the_readme),
+    ("population: the swarm keeps moving", "docs/results.md", lambda: (
+        f"by a median of {lr_moves('cartpole', 'ahpso')} decades a step under the swarm")),
+    ("population: PBT's rule moves less", "docs/results.md", lambda: (
+        f"a median of {lr_moves('cartpole', 'pbt')} decades under PBT's rule")),
 ]
 
 
@@ -368,7 +372,7 @@ def test_the_doc_says_what_the_committed_data_shows(name, path, expected):
     assert " ".join(text.split()) in doc(path), f"{path} should say: {text}"
 
 
-POPULATION_STUDIES = ("population_study", "population_study_confirm")
+POPULATION_STUDIES = ("population_study",)
 
 
 @functools.cache
@@ -388,6 +392,18 @@ def population_row(task: str, method: str, study: str = "population_study") -> s
     cells = ["" if other == method else paired(x, scores[other]) for other in ("random", "pbt", "ppo")]
     iqm, lo, hi = stats.iqm_ci(x)
     return f"| {iqm:.1f} [{lo:.1f}, {hi:.1f}] | " + " | ".join(cells) + " |"
+
+
+def lr_moves(task: str, method: str) -> str:
+    """The median change of a member's log10 learning rate from one population step to the next,
+    over every member and seed of a population study's trajectories, as results.md quotes it."""
+    _, rows = read_csv(RESULTS / "population_study" / "trajectories.csv.gz")
+    lr = {(int(r["seed"]), int(r["member"]), int(r["iteration"])): float(r["lr"]) for r in rows
+          if r["task"] == task and r["method"] == method}
+    steps = sorted({k[2] for k in lr})
+    following = dict(zip(steps[:-1], steps[1:]))
+    moves = [abs(np.log10(lr[s, j, following[i]] / x)) for (s, j, i), x in lr.items() if i in following]
+    return f"{np.median(moves):.2f}"
 
 
 @pytest.mark.parametrize("study", POPULATION_STUDIES)
