@@ -372,7 +372,7 @@ def test_the_doc_says_what_the_committed_data_shows(name, path, expected):
     assert " ".join(text.split()) in doc(path), f"{path} should say: {text}"
 
 
-POPULATION_STUDIES = ("population_study",)
+POPULATION_STUDIES = ("population_study", "population_study_confirm")
 
 
 @functools.cache
