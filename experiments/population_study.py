@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ahpso_jax import stats
+from ahpso_jax.algos.population import BOX_SCALES
 from common import RESULTS, png_metadata, read_csv, stamp, stamp_lines, write_csv
 
 # the swarm study's tasks but Pendulum-v1: its 1M steps a learner make ~58 min a study here (8 x 8
@@ -107,7 +108,7 @@ def plot(path: Path, task: str, by_method: dict, search: list[str], s: dict) -> 
             ax = axes[row, col]
             for j in range(MEMBERS):
                 ax.plot(x, [float(r[f"m{j}_{key}"]) for r in seed0], lw=0.8)
-            if key in ("lr", "ent_coef", "vf_coef", "max_grad_norm"):
+            if BOX_SCALES[key] == "log":
                 ax.set_yscale("log")
             ax.set_title(f"{method}: ppo.{key}", fontsize=8)
             ax.tick_params(labelsize=7)
