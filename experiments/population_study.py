@@ -4,11 +4,13 @@ random search, PBT's rule or PPO's defaults, at equal real env steps?
     cd experiments && python population_study.py                  # 8 seeds, the tasks in TASKS
     python population_study.py --seeds 16 --tasks cartpole --out population_study_confirm
     python population_study.py --quick --out DIR                   # tiny budgets, 2 seeds: a smoke run
+    python population_study.py --budget-fraction 0.25 --interval 5 --out DIR   # each learner B/4
 
 Per task, every run at the task's shipped PPO settings (`ahpso_jax/configs/`), B = the task's
-`total_timesteps` (PPO's own budget), N = `MEMBERS` learners:
+`total_timesteps` (PPO's own budget) times `--budget-fraction` (1: PPO's budget; smaller, where
+PPO's budget saturates the task's maximum and every method ties), N = `MEMBERS` learners:
 - `pbt_ppo` with `population.method` = `ahpso`, `pbt`, `select` and `random` (random search), N
-  members, `total_timesteps` = N x B (each member B), `population.interval` = `INTERVAL`, the
+  members, `total_timesteps` = N x B (each member B), `population.interval` = `--interval`, the
   searched keys and boxes at their defaults (docs/population.md); `--seeds` populations, each
   population seed starting every method from the same members and the same N hyperparameter draws;
 - `ppo`: PPO's defaults as N seeds of B each (`algo=ppo`, `--seeds` x N seeds in one program):
@@ -18,7 +20,7 @@ The user's outcome: the learner a user would pick by its training metric, evalua
 `EVAL_EPISODES` fresh deterministic episodes. For a population it is the run's saved member
 (`summary.json`'s `final_return`: the best fitness, the mean training return over the last
 population step's iterations); for PPO's block the seed with the best mean training return over
-its last `INTERVAL` iterations, and that seed's `final_return`. Per task and method, over the
+its last `--interval` iterations, and that seed's `final_return`. Per task and method, over the
 population seeds: the IQM [95% bootstrap CI] of that outcome, the paired P(method > random search)
 and P(method > PPO's picked seed) [95% CI] (`stats.paired_improvement`), and the real env steps.
 
@@ -47,7 +49,7 @@ from common import RESULTS, png_metadata, read_csv, stamp, stamp_lines, write_cs
 # learners, 5 runs, ~11 s per million real env steps); `--tasks gymnax/Pendulum-v1` runs it
 TASKS = ("cartpole", "gymnax/Acrobot-v1", "inverted_pendulum", "gymnax/MountainCarContinuous-v0")
 METHODS = ("ahpso", "pbt", "select", "random")
-MEMBERS, INTERVAL, EVAL_EPISODES = 8, 10, 32
+MEMBERS, INTERVAL, EVAL_EPISODES = 8, 10, 32  # INTERVAL: `--interval`'s default
 QUICK = ["total_timesteps=4000", "max_episode_steps=50", "ppo.num_envs=4", "ppo.num_steps=50",
          "ppo.num_minibatches=2"]
 
@@ -63,19 +65,20 @@ def run(args: list[str], folder: Path) -> tuple[dict, list[dict]]:
     return json.loads((folder / "summary.json").read_text()), list(csv.DictReader(open(folder / "metrics.csv")))
 
 
-def budget(task: str, quick: bool) -> int:
+def budget(task: str, quick: bool, fraction: float) -> int:
+    """B: the task's PPO budget times `fraction` (the trainer rounds it down to whole iterations)."""
     from ahpso_jax import config
 
-    return config.load([f"env={task}"] + (QUICK if quick else [])).total_timesteps
+    return int(config.load([f"env={task}"] + (QUICK if quick else [])).total_timesteps * fraction)
 
 
-def ppo_picked(rows: list[dict], summary: dict, seeds: int) -> tuple[np.ndarray, np.ndarray]:
+def ppo_picked(rows: list[dict], summary: dict, seeds: int, interval: int) -> tuple[np.ndarray, np.ndarray]:
     """PPO's N x `seeds` runs: per seed block, (the picked seed's final return, its index in the block)."""
     n = seeds * MEMBERS
     returns = {}
     for r in rows:
         returns.setdefault(int(r["seed"]), []).append(float(r["return_mean"]) if r["return_mean"] else np.nan)
-    late = np.array([np.nanmean(np.array(returns[s])[-INTERVAL:]) for s in range(n)])
+    late = np.array([np.nanmean(np.array(returns[s])[-interval:]) for s in range(n)])
     late = np.where(np.isfinite(late), late, -np.inf).reshape(seeds, MEMBERS)
     pick = np.argmax(late, axis=1)
     final = np.asarray(summary["final_return"]).reshape(seeds, MEMBERS)
@@ -123,9 +126,14 @@ def main() -> None:
     parser.add_argument("--tasks", default=",".join(TASKS))
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--out", default="population_study")
+    parser.add_argument("--budget-fraction", type=float, default=1.0,
+                        help="each learner's budget B, as a share of the task's PPO budget")
+    parser.add_argument("--interval", type=int, default=INTERVAL, help="population.interval, PPO iterations")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--table-only", action="store_true", help="rewrite table.md from <out>/per_seed.csv")
     args = parser.parse_args()
+    if not 0 < args.budget_fraction <= 1 or args.interval < 1:
+        parser.error(f"--budget-fraction={args.budget_fraction} must be in (0, 1] and --interval={args.interval} >= 1")
     s = stamp()
     out = RESULTS / args.out
     if args.table_only:
@@ -135,13 +143,13 @@ def main() -> None:
     methods = args.methods.split(",")
     per_seed, traj = [], []
     for task in args.tasks.split(","):
-        b = budget(task, args.quick)
+        b = budget(task, args.quick, args.budget_fraction)
         extra = QUICK if args.quick else []
         outcome, steps, by_method = {}, {}, {}
         with tempfile.TemporaryDirectory() as tmp:
             for method in methods:
                 summary, rows = run([f"env={task}", "algo=pbt_ppo", f"population.size={MEMBERS}",
-                                     f"population.interval={INTERVAL}", f"population.method={method}",
+                                     f"population.interval={args.interval}", f"population.method={method}",
                                      f"num_seeds={args.seeds}", *extra, f"total_timesteps={MEMBERS * b}"],
                                     Path(tmp) / method)
                 outcome[method] = np.asarray(summary["final_return"], float)
@@ -150,7 +158,7 @@ def main() -> None:
                 traj += trajectories(rows, task, method, search)
             summary, rows = run([f"env={task}", "algo=ppo", f"num_seeds={args.seeds * MEMBERS}", *extra,
                                  f"total_timesteps={b}"], Path(tmp) / "ppo")
-            outcome["ppo"], pick = ppo_picked(rows, summary, args.seeds)
+            outcome["ppo"], pick = ppo_picked(rows, summary, args.seeds, args.interval)
             steps["ppo"] = sum(summary["env_steps_per_seed"][:MEMBERS])
         plot(out / f"hyperparameters_{task.replace('/', '_')}.png", task, by_method, search, s)
         for name, values in outcome.items():
