@@ -348,6 +348,12 @@ CLAIMS = [
         f"by a median of {lr_moves('cartpole', 'ahpso')} decades a step under the swarm")),
     ("population: PBT's rule moves less", "docs/results.md", lambda: (
         f"a median of {lr_moves('cartpole', 'pbt')} decades under PBT's rule")),
+    ("population at B/4: the pendulum's learning rates", "docs/results.md", lambda: (
+        "whose median learning rate is "
+        f"{lr_median('population_study_quarter', 'inverted_pendulum', 'ahpso', last=False)}, where the task's "
+        "tuned one is 3e-3, the top of the `lr` box. Both moving rules raise it (the median over members and seeds "
+        f"at the last step: {lr_median('population_study_quarter', 'inverted_pendulum', 'ahpso', last=True)} under "
+        f"the swarm's, {lr_median('population_study_quarter', 'inverted_pendulum', 'pbt', last=True)} under PBT's)")),
 ]
 
 
@@ -372,7 +378,8 @@ def test_the_doc_says_what_the_committed_data_shows(name, path, expected):
     assert " ".join(text.split()) in doc(path), f"{path} should say: {text}"
 
 
-POPULATION_STUDIES = ("population_study", "population_study_confirm")
+POPULATION_STUDIES = ("population_study", "population_study_confirm", "population_study_quarter",
+                      "population_study_quarter_confirm")
 
 
 @functools.cache
@@ -404,6 +411,15 @@ def lr_moves(task: str, method: str) -> str:
     following = dict(zip(steps[:-1], steps[1:]))
     moves = [abs(np.log10(lr[s, j, following[i]] / x)) for (s, j, i), x in lr.items() if i in following]
     return f"{np.median(moves):.2f}"
+
+
+def lr_median(study: str, task: str, method: str, last: bool) -> str:
+    """The median learning rate over every member and seed of a population study's trajectories,
+    at its first population step or its last, as results.md quotes it."""
+    _, rows = read_csv(RESULTS / study / "trajectories.csv.gz")
+    rows = [r for r in rows if r["task"] == task and r["method"] == method]
+    step = (max if last else min)(int(r["iteration"]) for r in rows)
+    return f"{np.median([float(r['lr']) for r in rows if int(r['iteration']) == step]):.1e}"
 
 
 @pytest.mark.parametrize("study", POPULATION_STUDIES)
