@@ -348,6 +348,10 @@ CLAIMS = [
         f"by a median of {lr_moves('cartpole', 'ahpso')} decades a step under the swarm")),
     ("population: PBT's rule moves less", "docs/results.md", lambda: (
         f"a median of {lr_moves('cartpole', 'pbt')} decades under PBT's rule")),
+    ("population at B/4: MountainCarContinuous-v0 stays a trap", "docs/results.md", lambda: (
+        "every outcome is a return within {} of 0".format(
+            next(d for d in (0.01, 0.1, 1.0, 100.0) if np.abs(np.concatenate(list(population_study(
+                "population_study_quarter_more")["gymnax/MountainCarContinuous-v0"].values()))).max() < d)))),
     ("population at B/4: the pendulum's learning rates", "docs/results.md", lambda: (
         "whose median learning rate is "
         f"{lr_median('population_study_quarter', 'inverted_pendulum', 'ahpso', last=False)}, where the task's "
@@ -379,7 +383,7 @@ def test_the_doc_says_what_the_committed_data_shows(name, path, expected):
 
 
 POPULATION_STUDIES = ("population_study", "population_study_confirm", "population_study_quarter",
-                      "population_study_quarter_confirm")
+                      "population_study_quarter_confirm", "population_study_quarter_more")
 
 
 @functools.cache
