@@ -14,8 +14,10 @@ The budget B is PPO's own run (the task's `total_timesteps`), in *real* env step
 included: PPO's whole run, its `total_timesteps` rounded down to whole iterations. A hybrid run is
 given B PPO steps too, so its real steps pass B; where the swarm's phases alone could take it past
 `MAX_OVERSPEND` x B, it is given fewer cycles: enough for `SPARE` x B real steps at the phases' upper
-bound (every episode to the time limit), and one more, so the run passes B unless its phases are more
-than `SPARE` x cheaper than that bound (the table then says how many seeds had no number).
+bound (every episode to the time limit), and one more. Where a seed still ends short of B (phases
+more than `SPARE` x cheaper than that bound, e.g. stopped at the task's maximum return), the run is
+trained again with the cycles its measured cost needs (`train_hybrid`); where even B's PPO steps do
+not reach B real steps, the table says how many seeds had no number.
 
 Per task and variant, over the seeds (IQM [95% bootstrap CI], `ahpso_jax.stats`):
 - the training return at B/4, B/2 and B real env steps (the mean of the last 5 iterations within
@@ -74,6 +76,7 @@ VARIANTS = {
 EVAL_EVERY = 10  # PPO iterations (a multiple of every variant's swarm.interval)
 MAX_OVERSPEND = 20  # a hybrid whose phases could spend more than this x B real steps gets fewer cycles
 SPARE = 3  # ... enough cycles for SPARE x B real steps at the phases' upper bound, and one more
+RETRIES = 2  # ... and trained again with more cycles where a seed ends short of B (`train_hybrid`)
 FRACTIONS = (0.25, 0.5, 1.0)  # of B
 QUICK = ["total_timesteps=8000", "max_episode_steps=50", "eval_episodes=2", "ppo.num_envs=4", "ppo.num_steps=50",
          "ppo.num_minibatches=2"]
@@ -99,17 +102,35 @@ def ppo_budget(task: str, extra: list[str]) -> int:
     return cfg.total_timesteps // batch * batch
 
 
-def hybrid_budget(task: str, overrides: list[str], extra: list[str]) -> list[str]:
-    """`total_timesteps=` for a hybrid run: B, or fewer whole cycles where the phases could take the
-    run past MAX_OVERSPEND x B real steps (see the module docstring)."""
+def hybrid_cycles(task: str, overrides: list[str], extra: list[str]) -> tuple[int, int, int]:
+    """(cycles, PPO steps a cycle, the cycles of B PPO steps) for a hybrid run: B's cycles, or fewer
+    where the phases could take the run past MAX_OVERSPEND x B real steps (see the module docstring)."""
     cfg = config.load([f"env={task}"] + extra + overrides)
     budget = ppo_budget(task, extra)
     per_cycle_ppo = cfg.ppo.num_envs * cfg.ppo.num_steps * cfg.swarm.interval
-    cycles = budget // per_cycle_ppo
+    full = cycles = budget // per_cycle_ppo
     per_cycle = per_cycle_ppo + phase_upper_bound(cfg, training.make_env(cfg).max_episode_steps)
     if cycles * per_cycle > MAX_OVERSPEND * budget:
         cycles = min(cycles, math.ceil(SPARE * budget / per_cycle) + 1)
-    return [f"total_timesteps={cycles * per_cycle_ppo}"]
+    return cycles, per_cycle_ppo, full
+
+
+def train_hybrid(task: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path):
+    """A hybrid run given `hybrid_cycles`' cycles. Where a seed's real steps end short of B (its
+    phases far cheaper than the upper bound: stopped early, at the task's maximum return), it is
+    trained again with the cycles that the cheapest seed's measured real steps a cycle need to pass
+    B, and one more, never more than B's PPO steps (up to RETRIES times). Returns (summary,
+    curves, the `total_timesteps=` override)."""
+    budget = ppo_budget(task, extra)
+    cycles, per_cycle_ppo, full = hybrid_cycles(task, overrides, extra)
+    for attempt in range(RETRIES + 1):
+        override = [f"total_timesteps={cycles * per_cycle_ppo}"]
+        summary, curves = train_or_reuse(task, overrides + override, seeds, extra, run_dir)
+        shortest = min(summary["env_steps_per_seed"])
+        if shortest >= budget or cycles >= full or attempt == RETRIES:
+            return summary, curves, override
+        cycles = min(full, math.ceil(budget * cycles / shortest) + 1)
+        print(f"  a seed ended at {shortest:,} real steps, short of B: again with {cycles} cycles", flush=True)
 
 
 def train_or_reuse(task: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path):
@@ -254,10 +275,13 @@ def main(argv=None):
             for name in variants:
                 overrides = overrides_for(name, task) + [f"eval_every={EVAL_EVERY}", "checkpoint_every=0"]
                 budget = ppo_budget(task, extra)
-                budget_override = [] if name == "ppo" else hybrid_budget(task, overrides, extra)
-                print(f"{task}: {name}, {seeds} seeds {' '.join(budget_override)} ...", flush=True)
-                summary, curves = train_or_reuse(task, overrides + budget_override, seeds, extra,
-                                                 work / f"{task.replace('/', '-')}-{name}")
+                print(f"{task}: {name}, {seeds} seeds ...", flush=True)
+                run_dir = work / f"{task.replace('/', '-')}-{name}"
+                if name == "ppo":
+                    summary, curves = train_or_reuse(task, overrides, seeds, extra, run_dir)
+                else:
+                    summary, curves, budget_override = train_hybrid(task, overrides, seeds, extra, run_dir)
+                    print(f"  {' '.join(budget_override)}", flush=True)
                 # PPO's run's end on its own clock (metrics.csv's wall_time_s, all seeds together)
                 ppo_seconds = (results[task]["ppo"]["curves"] if name != "ppo" else curves)["wall"][-1, 0]
                 phases = summary.get("swarm_phases", 0)
