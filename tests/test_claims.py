@@ -70,6 +70,18 @@ def confirm():
 
 
 @functools.cache
+def swarm_study(study: str):
+    return table(RESULTS / study / "per_seed.csv", key=("task", "variant"))
+
+
+def versus_ppo(study: str, task: str, variant: str, column: str) -> str:
+    """P(variant > PPO) [CI] of a swarm study's column, on the seeds where both have a number."""
+    x, y = swarm_study(study)[task, variant][column], swarm_study(study)[task, "ppo"][column]
+    ok = np.isfinite(x) & np.isfinite(y)
+    return paired(x[ok], y[ok])
+
+
+@functools.cache
 def stability(study: str = "."):
     """The stability study's per-seed file: the main one, or `study`'s folder (stability_candidates)."""
     return table(RESULTS / study / "stability_inverted_pendulum.csv")
@@ -289,6 +301,14 @@ CLAIMS = [
         f"**{paired(confirm()['gymnax/Pendulum-v1', 'lean']['eval_at_B'], confirm()['gymnax/Pendulum-v1', 'ppo']['eval_at_B'])} +**")),
     ("confirm: cartpole at B/4, the control", "docs/results.md", lambda: (
         f"**{paired(confirm()['cartpole', 'reuse_no_search']['return_at_0.25B'], confirm()['cartpole', 'ppo']['return_at_0.25B'])} +**")),
+    ("exact stop: the pendulum's defaults at B", "docs/results.md", lambda: (
+        f"| 500 [478, 500] | {versus_ppo('swarm_study_exact_stop', 'inverted_pendulum', 'ahpso', 'return_at_1.0B')} |")),
+    ("exact stop: cartpole's defaults per second", "docs/results.md", lambda: (
+        f"**{versus_ppo('swarm_study_exact_stop', 'cartpole', 'ahpso', 'return_at_ppo_seconds')} -**")),
+    ("exact stop confirmed: lean on cartpole", "docs/results.md", lambda: "".join(
+        f"**{versus_ppo('swarm_study_exact_stop_confirm', 'cartpole', 'lean', f'return_at_{b}B')} {m}**"
+        + rest for b, m, rest in (("0.25", "+", " | 158 | "), ("0.5", "-", " | 363 [266, 444] | "),
+                                  ("1.0", "-", "")))),
     ("fig5: neither holds cartpole", "docs/results.md", lambda: (
         f"475: {share(fig5, 'ahpso_ppo', 'share_below_after_solve')} against PPO's "
         f"{share(fig5, 'ppo', 'share_below_after_solve')}; paired P = "
