@@ -65,11 +65,6 @@ def fig6():
 
 
 @functools.cache
-def confirm():
-    return table(RESULTS / "swarm_study_confirm" / "per_seed.csv", key=("task", "variant"))
-
-
-@functools.cache
 def swarm_study(study: str):
     return table(RESULTS / study / "per_seed.csv", key=("task", "variant"))
 
@@ -298,9 +293,9 @@ CLAIMS = [
     ("fig6: the hybrid's real steps per seed", "docs/results.md", lambda: (
         f"from 6,002,080 to {np.mean(fig6()['ahpso_ppo']['env_steps_total']):,.0f}")),
     ("confirm: Pendulum-v1's evaluation at B, lean", "docs/results.md", lambda: (
-        f"**{paired(confirm()['gymnax/Pendulum-v1', 'lean']['eval_at_B'], confirm()['gymnax/Pendulum-v1', 'ppo']['eval_at_B'])} +**")),
+        f"**{versus_ppo('swarm_study_confirm', 'gymnax/Pendulum-v1', 'lean', 'eval_at_B')} +**")),
     ("confirm: cartpole at B/4, the control", "docs/results.md", lambda: (
-        f"**{paired(confirm()['cartpole', 'reuse_no_search']['return_at_0.25B'], confirm()['cartpole', 'ppo']['return_at_0.25B'])} +**")),
+        f"**{versus_ppo('swarm_study_confirm', 'cartpole', 'reuse_no_search', 'return_at_0.25B')} +**")),
     ("exact stop: the pendulum's defaults at B", "docs/results.md", lambda: (
         f"| 500 [478, 500] | {versus_ppo('swarm_study_exact_stop', 'inverted_pendulum', 'ahpso', 'return_at_1.0B')} |")),
     ("exact stop: cartpole's defaults per second", "docs/results.md", lambda: (
@@ -425,11 +420,16 @@ def population_row(task: str, method: str, study: str = "population_study") -> s
     return f"| {iqm:.1f} [{lo:.1f}, {hi:.1f}] | " + " | ".join(cells) + " |"
 
 
+@functools.cache
+def trajectories(study: str) -> list[dict]:
+    """The rows of a population study's trajectories.csv.gz (one per member, seed and step)."""
+    return read_csv(RESULTS / study / "trajectories.csv.gz")[1]
+
+
 def lr_moves(task: str, method: str) -> str:
     """The median change of a member's log10 learning rate from one population step to the next,
-    over every member and seed of a population study's trajectories, as results.md quotes it."""
-    _, rows = read_csv(RESULTS / "population_study" / "trajectories.csv.gz")
-    lr = {(int(r["seed"]), int(r["member"]), int(r["iteration"])): float(r["lr"]) for r in rows
+    over every member and seed of the screen's trajectories, as results.md quotes it."""
+    lr = {(int(r["seed"]), int(r["member"]), int(r["iteration"])): float(r["lr"]) for r in trajectories("population_study")
           if r["task"] == task and r["method"] == method}
     steps = sorted({k[2] for k in lr})
     following = dict(zip(steps[:-1], steps[1:]))
@@ -440,8 +440,7 @@ def lr_moves(task: str, method: str) -> str:
 def lr_median(study: str, task: str, method: str, last: bool) -> str:
     """The median learning rate over every member and seed of a population study's trajectories,
     at its first population step or its last, as results.md quotes it."""
-    _, rows = read_csv(RESULTS / study / "trajectories.csv.gz")
-    rows = [r for r in rows if r["task"] == task and r["method"] == method]
+    rows = [r for r in trajectories(study) if r["task"] == task and r["method"] == method]
     step = (max if last else min)(int(r["iteration"]) for r in rows)
     return f"{np.median([float(r['lr']) for r in rows if int(r['iteration']) == step]):.1e}"
 
