@@ -55,12 +55,17 @@ def cli(tmp_path):
 
 
 @pytest.fixture
-def trained(cli, tmp_path):
-    """Train through the CLI into `tmp_path / "run"`; returns its summary.json (fails on a non-zero exit)."""
+def trained(tmp_path, monkeypatch):
+    """Train through the CLI's entry point into `tmp_path / "run"`; returns its summary.json (fails on
+    a non-zero exit status). In this process (`train.main`, whose return value is the command's exit
+    status): a subprocess would add only its imports, ~4 s a run. The devices are this process's, one
+    per core; a CLI process makes the same for seed counts the core count divides."""
+    from ahpso_jax import train
 
-    def train(*args):
-        result = cli(*args, "run_dir=run", "progress=false")
-        assert result.returncode == 0, result.stderr
+    monkeypatch.chdir(tmp_path)
+
+    def run(*args):
+        assert train.main([*args, "run_dir=run", "progress=false"]) == 0
         return json.loads((tmp_path / "run" / "summary.json").read_text())
 
-    return train
+    return run

@@ -51,9 +51,9 @@ def _rows(path):
 
 
 @pytest.mark.slow
-def test_two_processes_killed_and_resumed_equal_one_process(cli, tmp_path):
-    result = cli(*RUN, "run_dir=one")
-    assert result.returncode == 0, result.stderr
+def test_two_processes_killed_and_resumed_equal_one_process(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the one-process run in this process, on its two devices (one per core)
+    assert main([*RUN, "run_dir=one"]) == 0
 
     port = _free_port()
     procs = [_launch([*RUN, "run_dir=two"], tmp_path, i, port) for i in (0, 1)]

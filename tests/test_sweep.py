@@ -122,13 +122,12 @@ def _same_rows(swept_rows, plain_rows, key):
 
 
 @pytest.mark.slow
-def test_a_swept_row_is_the_plain_run_with_that_value(cli, tmp_path):
+def test_a_swept_row_is_the_plain_run_with_that_value(tmp_path, monkeypatch, capsys):
     """3 learning rates x 2 seeds in one program (traced once), against seed 1 at lr 1e-3 alone."""
-    result = cli("algo=ppo", *TINY_PPO, "num_seeds=2", "sweep.ppo.lr=[1e-4,1e-3,3e-3]", "run_dir=swept")
-    assert result.returncode == 0, result.stderr
-    assert "ppo.lr=0.001: final return IQM" in result.stdout
-    result = cli("algo=ppo", *TINY_PPO, "seed=1", "ppo.lr=1e-3", "run_dir=plain")
-    assert result.returncode == 0, result.stderr
+    monkeypatch.chdir(tmp_path)  # the CLI's entry point in this process, as test_cli's subprocess runs it
+    assert main(["algo=ppo", *TINY_PPO, "num_seeds=2", "sweep.ppo.lr=[1e-4,1e-3,3e-3]", "run_dir=swept"]) == 0
+    assert "ppo.lr=0.001: final return IQM" in capsys.readouterr().out
+    assert main(["algo=ppo", *TINY_PPO, "seed=1", "ppo.lr=1e-3", "run_dir=plain"]) == 0
 
     summary = json.loads((tmp_path / "swept" / "summary.json").read_text())
     assert summary["traces"] == 1 and len(summary["final_return"]) == 6
@@ -152,14 +151,13 @@ def test_a_swept_row_is_the_plain_run_with_that_value(cli, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_swept_grid_point_of_the_hybrid_is_the_plain_run(cli, tmp_path):
+def test_a_swept_grid_point_of_the_hybrid_is_the_plain_run(tmp_path, monkeypatch):
     """A 2 x 2 grid over a float and an int swarm key, with a swarm phase per cycle."""
     tiny = [*TINY_PPO, "total_timesteps=3072", "swarm.interval=2", "swarm.iterations=3", "swarm.num_particles=4"]
-    result = cli("algo=ahpso_ppo", *tiny, "sweep.swarm.init_scale=[0.05,0.5]", "sweep.swarm.stagnation_limit=[1,2]",
-                 "run_dir=swept")
-    assert result.returncode == 0, result.stderr
-    result = cli("algo=ahpso_ppo", *tiny, "swarm.init_scale=0.5", "swarm.stagnation_limit=1", "run_dir=plain")
-    assert result.returncode == 0, result.stderr
+    monkeypatch.chdir(tmp_path)
+    assert main(["algo=ahpso_ppo", *tiny, "sweep.swarm.init_scale=[0.05,0.5]", "sweep.swarm.stagnation_limit=[1,2]",
+                 "run_dir=swept"]) == 0
+    assert main(["algo=ahpso_ppo", *tiny, "swarm.init_scale=0.5", "swarm.stagnation_limit=1", "run_dir=plain"]) == 0
     rows = _rows(tmp_path / "swept" / "metrics.csv")
     point = [r for r in rows if r["swarm.init_scale"] == "0.5" and r["swarm.stagnation_limit"] == "1"]
     _same_rows(point, _rows(tmp_path / "plain" / "metrics.csv"), ("swarm.init_scale", "swarm.stagnation_limit"))
