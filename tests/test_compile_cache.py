@@ -26,6 +26,19 @@ def f(x, key):
 ARGS = (jnp.arange(9.0).reshape(3, 3) + jnp.eye(3), jax.random.PRNGKey(3))
 
 
+@pytest.fixture(autouse=True)
+def nothing_written_to_jaxs_cache():
+    """These tests count what `compiled` stores, and it stores no program that JAX's persistent
+    cache supplied. The suite's cache is shared by its processes, and `f` compiles in ~0.5 s, about
+    the suite's threshold for writing a program there: on a slow day a test here wrote it and
+    another, on the other worker, got it back and stored nothing. No program compiled in this
+    process is written there now (only these tests compile `f`, so none can come back)."""
+    before = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1e9)
+    yield
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", before)
+
+
 def compiled(folder, args=ARGS, identity="cfg"):
     return compile_cache.compiled("f", f, args, identity=identity, options=OPTIONS, folder=folder)
 
