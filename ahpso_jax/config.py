@@ -146,6 +146,9 @@ class SwarmConfig(_OptimiserOptions):
     start: str = "actor"
     start_gain: float = 1.0  # fresh: 1 is the initialiser's own output gain (0.01, PPO's convention)
     max_phases: Optional[int] = None  # phases run in the first max_phases cycles only (null: every cycle)
+    # after a phase adopts an actor other than PPO's, PPO's next actor_hold iterations move its critic only
+    # (not the paper): the critic learns the adopted actor's values before PPO's steps move it
+    actor_hold: int = 0
     # budgets (null: Algorithm 1, every phase whole but for the exact stop at the task's maximum return,
     # hybrid.search). A phase stops once gbest's fitness return reaches stop_at_return or after `patience`
     # evaluations in a row without a gbest improvement; no phase runs in a cycle whose mean training
@@ -177,6 +180,10 @@ class SwarmConfig(_OptimiserOptions):
         _require(s.start_gain > 0, f"swarm.start_gain={s.start_gain} must be > 0")
         _require(s.max_phases is None or s.max_phases >= 1,
                  f"swarm.max_phases={s.max_phases} must be >= 1 (or null: a phase every cycle)")
+        _require(s.actor_hold >= 0, f"swarm.actor_hold={s.actor_hold} must be >= 0 (0: PPO's steps move the actor "
+                                    "from the first iteration after a phase)")
+        _require(s.actor_hold == 0 or s.reuse == "none",
+                 f"swarm.actor_hold={s.actor_hold} needs swarm.reuse=none (the reused batch would move the actor)")
         _require(s.reuse == "none" or s.iterations > 0,
                  f"swarm.reuse={s.reuse} needs the swarm on (swarm.iterations=0 plays no phase to reuse)")
         for key in ("stagnation_limit", "elite_streak"):

@@ -101,6 +101,8 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     (["swarm.start=near"], "swarm.start='near' is not a choice; valid: actor, fresh"),
     (["swarm.start_gain=0"], "swarm.start_gain=0.0 must be > 0"),
     (["swarm.max_phases=0"], "swarm.max_phases=0 must be >= 1"),
+    (["swarm.actor_hold=-1"], "swarm.actor_hold=-1 must be >= 0"),
+    (["swarm.actor_hold=3", "swarm.reuse=ppo_batch"], "swarm.actor_hold=3 needs swarm.reuse=none"),
     (["ppo.normalize_obs_preserve=true"], "ppo.normalize_obs_preserve=true needs ppo.normalize_obs=true"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, monkeypatch, capsys, args, message):

@@ -589,3 +589,29 @@ def test_the_weighted_ppo_loss_is_the_loss_of_the_samples_with_weight_one():
         for name in want_stats:
             np.testing.assert_allclose(got_stats[name], want_stats[name], rtol=1e-5, atol=1e-7, err_msg=name)
         np.testing.assert_allclose(loss(params, batch + (jnp.ones(n),))[0], loss(params, batch)[0], rtol=1e-5)
+
+
+@pytest.mark.slow
+def test_actor_hold_leaves_the_adopted_actor_to_the_critic_for_that_many_iterations():
+    """`swarm.actor_hold=2`: after a phase adopts an actor other than PPO's, PPO's next two iterations
+    leave the actor's weights bit for bit as adopted and move the critic; the third moves both. With
+    one PPO iteration a cycle and a phase in the first cycle only (`max_phases=1`), the cycles after
+    the first are PPO iterations."""
+    cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.interval=1", "swarm.max_phases=1",
+                              "swarm.actor_hold=2"])
+    init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
+    cycle = jax.jit(cycle)
+    states, phases = [init(jax.random.PRNGKey(4))], []
+    for index in range(4):
+        state, _, phase_metrics = cycle(states[-1], index)
+        states.append(state)
+        phases.append(phase_metrics)
+    assert float(phases[0]["swarm_gain"]) > 0 and int(states[1].hold) == 2  # an actor other than PPO's
+    flat = lambda params: np.asarray(ravel_pytree(params)[0])  # noqa: E731
+    actors = [flat(s.ppo.params["actor"]) for s in states]
+    critics = [flat(s.ppo.params["critic"]) for s in states]
+    np.testing.assert_array_equal(actors[2], actors[1])
+    np.testing.assert_array_equal(actors[3], actors[1])
+    assert not np.array_equal(actors[4], actors[3])
+    assert all(not np.array_equal(critics[i + 1], critics[i]) for i in range(1, 4))
+    assert [int(s.hold) for s in states[1:]] == [2, 1, 0, 0]

@@ -109,6 +109,7 @@ class HybridState:
     swarm_key: jax.Array
     critic_opt_state: Any  # the critic's own Adam, for the phase's value steps
     reused: Any = None  # swarm.reuse=ppo_batch: the last phase's episodes of the adopted actor (Episodes)
+    hold: Any = None  # swarm.actor_hold > 0: PPO iterations left whose steps leave the actor alone (int32)
 
 
 @struct.dataclass
@@ -282,7 +283,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         ppo_state = ppo_init(key)
         return HybridState(ppo_state, jax.random.fold_in(key, SWARM_KEY_SALT),
                            critic_optimizer.init(ppo_state.params["critic"]),
-                           nothing_to_reuse)
+                           nothing_to_reuse, jnp.int32(0) if s.actor_hold else None)
 
     def phase(params, critic_opt_state, key, critic_lr) -> Phase:
         # Algorithm 1: "Assigning PPO network parameters to particles" (x0; particle 0 is it exactly)
@@ -334,15 +335,23 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
 
     def cycle(state: HybridState, index=0):
         # Algorithm 1: "for iteration = 1, 2, ...": rollouts, advantages, the surrogate, theta_old <- theta
-        run_ppo = lambda ppo_state, n: jax.lax.scan(lambda st, _: ppo_iteration(st), ppo_state, None, n)  # noqa: E731
-        if reuse:  # the cycle's first iteration trains on the last phase's episodes too (if it played any)
+        hold = state.hold
+        if s.actor_hold:  # `hold` iterations left after an adopted actor: they move the critic only
+            def held_iteration(carry, _):
+                ppo_state, hold = carry
+                ppo_state, metrics = ppo_iteration(ppo_state, None, hold <= 0)
+                return (ppo_state, jnp.maximum(hold - 1, 0)), metrics
+
+            (ppo_state, hold), ppo_metrics = jax.lax.scan(held_iteration, (state.ppo, hold), None, s.interval)
+        elif reuse:  # the cycle's first iteration trains on the last phase's episodes too (if it played any)
+            run_ppo = lambda ppo_state, n: jax.lax.scan(lambda st, _: ppo_iteration(st), ppo_state, None, n)  # noqa: E731
             played = state.reused.length.sum() > 0
             ppo_state, first = jax.lax.cond(played, ppo_iteration, lambda st, _: ppo_iteration(st),
                                             state.ppo, state.reused)
             ppo_state, rest = run_ppo(ppo_state, s.interval - 1)
             ppo_metrics = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
         else:
-            ppo_state, ppo_metrics = run_ppo(state.ppo, s.interval)
+            ppo_state, ppo_metrics = jax.lax.scan(lambda st, _: ppo_iteration(st), state.ppo, None, s.interval)
         swarm_key, k_phase = jax.random.split(state.swarm_key)
         critic_opt_state, reused = state.critic_opt_state, state.reused
         if swarm_on:  # Algorithm 1: "if Meet the conditions for AHPSO intervention": every interval-th iteration
@@ -369,9 +378,12 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                 params, critic_opt_state, phase_metrics, reused = jax.lax.cond(
                     skip, lambda p, c: (p, c, none, nothing_to_reuse), run_phase, params, critic_opt_state)
             ppo_state = ppo_state.replace(params=params)
+            if s.actor_hold:  # an actor other than PPO's was adopted (a skipped phase's metrics are NaN)
+                moved = (phase_metrics["swarm_accepted"] == 1) & (phase_metrics["swarm_gain"] > 0)
+                hold = jnp.where(moved, jnp.int32(s.actor_hold), hold)
         else:
             phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
             phase_metrics.update({k: jnp.int32(0) for k in STEP_METRICS})
-        return HybridState(ppo_state, swarm_key, critic_opt_state, reused), ppo_metrics, phase_metrics
+        return HybridState(ppo_state, swarm_key, critic_opt_state, reused, hold), ppo_metrics, phase_metrics
 
     return init, cycle, phase

@@ -246,10 +246,13 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         return jax.tree.map(flat, (episodes.obs, episodes.action, logp, adv, target, values,
                                    episodes.valid.astype(jnp.float32)))
 
-    def iteration(state: PPOState, reused=None):
+    def iteration(state: PPOState, reused=None, train_actor=None):
         """One PPO iteration. `reused`: recorded episodes of the current actor (the hybrid's
         `swarm.reuse=ppo_batch`), trained on beside the rollout in the same epochs and minibatches
-        (the minibatches grow; their number, and so Adam's step count, stays)."""
+        (the minibatches grow; their number, and so Adam's step count, stays). `train_actor`: a
+        traced bool (the hybrid's `swarm.actor_hold`); where false the epochs' steps leave the
+        actor's weights as they were and move the critic only (Adam's state steps as always; the
+        observation statistics update as always). None: both learn, as PPO does."""
         key, k_roll, k_epochs = jax.random.split(state.key, 3)
         env_state, traj = rollout(state.params["actor"], state.env_state, k_roll)
         obs, action, logp, reward, terminated, done, final_obs, episode_return = traj
@@ -271,7 +274,13 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         flat, unravel = jax.flatten_util.ravel_pytree(state.params)
         # every epoch's minibatch order in one batched sort, ahead of the epochs (one sort op, not one an epoch)
         perms = jax.vmap(lambda k: shuffle(k, n))(jax.random.split(k_epochs, p.update_epochs))
+        flat_before = flat
         (flat, opt_state, _, _), stats = jax.lax.scan(update_epoch, (flat, state.opt_state, batch, state.params), perms)
+        if train_actor is not None:
+            is_actor = jax.flatten_util.ravel_pytree(
+                {"actor": jax.tree.map(jnp.ones_like, state.params["actor"]),
+                 "critic": jax.tree.map(jnp.zeros_like, state.params["critic"])})[0] > 0
+            flat = jnp.where(is_actor & ~train_actor, flat_before, flat)
         params = unravel(flat)
         if p.normalize_obs:  # after the update, which used the statistics the rollout acted with
             params = {name: networks.update_obs_norm(params[name], obs, p.normalize_obs_preserve)

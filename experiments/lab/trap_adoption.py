@@ -1,7 +1,8 @@
 """What a phase finds on a trap from fresh starts, and whether PPO keeps it (MountainCarContinuous-v0).
 
-    cd experiments && python lab/trap_adoption.py            # 6 variants x 4 seeds, ~6 min on 2 cores
+    cd experiments && python lab/trap_adoption.py            # 8 variants x 4 seeds, ~8 min on 2 cores
     python lab/trap_adoption.py --seeds 2 --variants fresh    # one variant
+    python lab/trap_adoption.py --variants fresh_preserve,fresh_preserve_hold10 --out trap_adoption_hold
 
 PPO at gymnax-blines' setting (`trap_ppo.py`'s `mcc_gymnax_blines`) with `ppo.normalize_obs=true`
 (without it no fresh actor reaches the flag: the raw velocity is ~0.07). One swarm phase after PPO's
@@ -11,7 +12,8 @@ network's initialiser (`swarm.start=fresh`), then PPO alone for the rest of the 
 only the observation statistics move); with `ppo.normalize_obs_preserve` (the statistics' updates keep the
 adopted policy's function); that with PPO's learning rate at 1e-9 (PPO's steps switched off: does
 the found policy keep acting as found while only the statistics move?); that with a small initial
-log-std (the sampling policy close to the found mean); and PPO with the same settings, no swarm.
+log-std (the sampling policy close to the found mean); with `swarm.actor_hold` (the critic learns
+the adopted actor's values for N PPO iterations before PPO's steps move the actor); and PPO with the same settings, no swarm.
 
 Per seed: the phase's gbest return (its fitness episode) and whether gbest is a fresh actor (gain >
 0), the deterministic evaluation return (10 episodes) at PPO iterations 10, 20 and 50 and at the
@@ -46,6 +48,9 @@ VARIANTS = {
     "fresh_preserve": EXPLORE + PRESERVE,
     "fresh_preserve_no_ppo_steps": EXPLORE + PRESERVE + ["ppo.lr=1e-9", "total_timesteps=200000"],
     "fresh_preserve_std0.14": EXPLORE + PRESERVE + ["network.init_log_std=-2"],
+    # the critic first: after the phase adopts a fresh actor, PPO's next N iterations move the critic only
+    "fresh_preserve_hold10": EXPLORE + PRESERVE + ["swarm.actor_hold=10"],
+    "fresh_preserve_hold50": EXPLORE + PRESERVE + ["swarm.actor_hold=50"],
     "ppo_preserve": ["algo=ppo"] + PRESERVE,
 }
 EVAL_EVERY = 10
@@ -57,6 +62,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
     parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--out", default="trap_adoption", help="results name: experiments/results/OUT.md, .csv")
     args = parser.parse_args()
     names = args.variants.split(",")
     unknown = [n for n in names if n not in VARIANTS]
@@ -90,9 +96,9 @@ def main() -> None:
                 rows.append([name, seed, phase] + [f"{e:.1f}" for e in evals] + [f"{best_train:.1f}", int(solved[seed])])
                 lines.append(f"| {name} | `{' '.join(VARIANTS[name])}` | {seed} | {phase} | "
                              + " | ".join(f"{e:.1f}" for e in evals) + f" | {best_train:.1f} | {'yes' if solved[seed] else 'no'} |")
-    write_csv(RESULTS / "trap_adoption.csv", ["variant", "seed", "phase_gbest_return"]
+    write_csv(RESULTS / f"{args.out}.csv", ["variant", "seed", "phase_gbest_return"]
               + [f"eval_at_{i}" for i in AT] + ["final_eval_return", "best_training_return", "solved"], rows, s)
-    write_md(RESULTS / "trap_adoption.md", "\n".join(lines) + "\n", s)
+    write_md(RESULTS / f"{args.out}.md", "\n".join(lines) + "\n", s)
 
 
 if __name__ == "__main__":
