@@ -1,0 +1,140 @@
+"""Does the swarm escape a trap that holds PPO? MountainCarContinuous-v0, 16 paired seeds.
+
+    cd experiments && python trap_study.py                 # every variant, 16 seeds, ~25 min on 2 cores
+    python trap_study.py --variants ppo,explore --seeds 4
+    python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
+
+Every variant is gymnax-blines' PPO setting (`trap_ppo.py`'s `mcc_gymnax_blines`, PPO's best
+published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env steps:
+
+- `ppo`: that setting as published;
+- `ppo_norm`: with the inputs the exploring hybrid uses (`ppo.normalize_obs=true` and
+  `ppo.normalize_obs_preserve=true`): the same network and settings, no swarm;
+- `ppo_wide`: `ppo_norm` with cheap exploration, a wider start (`network.init_log_std=1`, std 2.7);
+- `explore`: `ppo_norm` with one swarm phase after PPO's first iteration whose particles 1.. are
+  fresh actors (`swarm.start=fresh swarm.interval=1 swarm.max_phases=1`), stopped once gbest's
+  return reaches the threshold (`swarm.stop_at_return=90`), and PPO's next 50 iterations moving the
+  critic only (`swarm.actor_hold=50`: the critic learns the adopted actor's values first);
+- `no_search`: `explore` with the phase stopped at its start evaluation (`swarm.stop_at_return=-1e9`):
+  the best of the start draws (PPO's actor and 19 fresh ones) is adopted, with no swarm move.
+
+Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
+steps, the phase's counted), the real env steps until it holds, the final deterministic return
+(10 episodes), the phase's real env steps. The table pairs each variant against `ppo` and
+`explore` against `no_search` on the same seeds (`stats.paired_improvement` on solved; ties count
+half). Writes experiments/results/<out>/: `table.md`, `per_seed.csv`, `curves.csv.gz`, stamped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ahpso_jax import host_devices, stats
+from ahpso_jax.run.run_dir import forward_fill
+from common import RESULTS, stamp, stamp_lines, write_csv, write_md
+from reproduce import fmt, read_columns, train
+from trap_ppo import HOLD, QUICK, SETTINGS, THRESHOLD
+
+TASK, BLINES = SETTINGS["mcc_gymnax_blines"][:2]
+BUDGET = 1_000_000  # real env steps (PPO's and the phase's) within which a seed must solve
+NORM = ["ppo.normalize_obs=true", "ppo.normalize_obs_preserve=true"]
+EXPLORE = NORM + ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1",
+                  "swarm.stop_at_return=90", "swarm.actor_hold=50"]
+VARIANTS = {
+    "ppo": ["algo=ppo"],
+    "ppo_norm": ["algo=ppo"] + NORM,
+    "ppo_wide": ["algo=ppo"] + NORM + ["network.init_log_std=1.0"],
+    "explore": EXPLORE,
+    "no_search": EXPLORE + ["swarm.stop_at_return=-1e9"],
+}
+EVAL_EVERY = 50  # PPO iterations
+
+
+def numbers(summary: dict, curves: dict, run_dir: Path, hybrid: bool) -> dict:
+    """Per seed: solved within BUDGET real steps (0/1), the real env steps when the threshold first
+    held (NaN if never within it), the final evaluation return, the best training return, the
+    phase's real env steps and gbest's return on its fitness episode (NaN without a phase)."""
+    filled = forward_fill(curves["return"])
+    first = stats.first_sustained(filled, THRESHOLD[TASK], HOLD)
+    seeds = filled.shape[1]
+    at = np.array([curves["env_steps"][f + HOLD - 1, s] if f >= 0 else np.nan for s, f in enumerate(first)])
+    solved = np.isfinite(at) & (at <= BUDGET)
+    phase_steps, gbest = np.zeros(seeds), np.full(seeds, np.nan)
+    if hybrid:
+        steps, best = read_columns(run_dir, "env_steps_swarm", "swarm_best_return")  # steps: cumulative
+        phase_steps, gbest = steps[-1], best[0]
+    return {"solved": solved.astype(float), "env_steps_to_solve": np.where(solved, at, np.nan),
+            "final_eval_return": np.array(summary["final_return"], float),
+            "best_training_return": np.nanmax(curves["return"], axis=0),
+            "phase_env_steps": phase_steps, "phase_gbest_return": gbest}
+
+
+def paired(a, b) -> str:
+    point, lo, hi, _ = stats.paired_improvement(a, b)
+    return f"{point:.2f} [{lo:.2f}, {hi:.2f}]" + (" **+**" if lo > 0.5 else (" **-**" if hi < 0.5 else ""))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+    parser.add_argument("--seeds", type=int, default=16)
+    parser.add_argument("--quick", action="store_true", help="tiny budgets, 2 seeds (a smoke run)")
+    parser.add_argument("--out", default="trap_study", help="folder under experiments/results/ (or a path)")
+    args = parser.parse_args()
+    names = args.variants.split(",")
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        parser.error(f"--variants: unknown {', '.join(unknown)}; valid: {', '.join(VARIANTS)}")
+    seeds = 2 if args.quick else args.seeds
+    host_devices.split_cpu(seeds)
+    out = RESULTS / args.out
+    s = stamp()
+    per_seed, rows, curve_rows = {}, [], []
+    with tempfile.TemporaryDirectory() as work:
+        for name in names:
+            print(name, flush=True)
+            run_dir = Path(work) / name
+            summary, curves = train(TASK, BLINES + VARIANTS[name] + (QUICK if args.quick else []), seeds,
+                                    [f"eval_every={EVAL_EVERY}"], run_dir)
+            per_seed[name] = numbers(summary, curves, run_dir, "algo=ahpso_ppo" in VARIANTS[name])
+            rows += [[name, seed] + [f"{per_seed[name][k][seed]:.6g}" for k in per_seed[name]] for seed in range(seeds)]
+            for i, seed in zip(*np.nonzero(np.isfinite(curves["return"]) | np.isfinite(curves["eval"]))):
+                curve_rows.append([name, seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]
+                                  + ["" if np.isnan(v) else f"{v:.6g}" for v in (curves["return"][i, seed],
+                                                                                curves["eval"][i, seed])])
+    write_csv(out / "per_seed.csv", ["variant", "seed"] + list(next(iter(per_seed.values()))), rows, s)
+    write_csv(out / "curves.csv.gz", ["variant", "seed", "iteration", "env_steps", "return_mean", "eval_return"],
+              sorted(curve_rows, key=lambda r: (names.index(r[0]), r[1], r[2])), s)
+
+    lines = [f"# Escaping the trap: {TASK}, {seeds} paired seeds (0-{seeds - 1}); IQM [95% CI]", "",
+             f"gymnax-blines' PPO setting, 1M PPO env steps. Solved: the training return holds "
+             f"{THRESHOLD[TASK]:g} for {HOLD} PPO iterations in a row within {BUDGET:,} real env steps (the "
+             "phase's counted). P: paired over the seeds, the share where the row solves and the other does "
+             "not (ties half), 95% bootstrap CI; **+** / **-**: the CI above / below 0.5.", "",
+             "| variant | overrides | solved | P(solved, vs ppo) | real env steps to solve | final evaluation "
+             "return | the phase's real env steps | phase found the flag (gbest >= 90) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, num in per_seed.items():
+        vs = paired(num["solved"], per_seed["ppo"]["solved"]) if "ppo" in per_seed and name != "ppo" else ""
+        to_solve = num["env_steps_to_solve"][np.isfinite(num["env_steps_to_solve"])]
+        hybrid = "algo=ahpso_ppo" in VARIANTS[name]
+        lines.append(f"| {name} | `{' '.join(VARIANTS[name])}` | {int(num['solved'].sum())}/{seeds} | {vs} | "
+                     + (f"{fmt(stats.iqm_ci(to_solve), 0)} ({len(to_solve)} seeds)" if len(to_solve) else "n/a")
+                     + f" | {fmt(stats.iqm_ci(num['final_eval_return']), 1)} | "
+                     + (f"{fmt(stats.iqm_ci(num['phase_env_steps']), 0)} | "
+                        f"{int((num['phase_gbest_return'] >= THRESHOLD[TASK]).sum())}/{seeds} |" if hybrid else "| |"))
+    if "explore" in per_seed and "no_search" in per_seed:
+        lines += ["", "Search against the no-search control (the best start draw adopted, no swarm move): "
+                  f"P(explore solves, no_search does not) = "
+                  f"{paired(per_seed['explore']['solved'], per_seed['no_search']['solved'])}."]
+    write_md(out / "table.md", "\n".join(lines) + "\n", s)
+    print("\n".join(lines))
+    print(stamp_lines(s))
+
+
+if __name__ == "__main__":
+    main()
