@@ -1,6 +1,6 @@
 """Does the swarm escape a trap that holds PPO? MountainCarContinuous-v0, 16 paired seeds.
 
-    cd experiments && python trap_study.py                 # every variant, 16 seeds, ~25 min on 2 cores
+    cd experiments && python trap_study.py                 # every variant, 16 seeds, ~10 min on 2 cores
     python trap_study.py --variants ppo,explore --seeds 4
     python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
 
@@ -16,7 +16,10 @@ published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env step
   return reaches the threshold (`swarm.stop_at_return=90`), and PPO's next 50 iterations moving the
   critic only (`swarm.actor_hold=50`: the critic learns the adopted actor's values first);
 - `no_search`: `explore` with the phase stopped at its start evaluation (`swarm.stop_at_return=-1e9`):
-  the best of the start draws (PPO's actor and 19 fresh ones) is adopted, with no swarm move.
+  the best of the start draws (PPO's actor and 19 fresh ones) is adopted, with no swarm move;
+- `explore_3`: `explore` with phases in the first 3 cycles (`swarm.max_phases=3`): a seed whose first
+  phase found nothing searches again (a phase whose start already holds the flag stops at once);
+- `explore_40`: `explore` with phases of 40 swarm iterations instead of 20.
 
 Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
@@ -50,6 +53,8 @@ VARIANTS = {
     "ppo_wide": ["algo=ppo"] + NORM + ["network.init_log_std=1.0"],
     "explore": EXPLORE,
     "no_search": EXPLORE + ["swarm.stop_at_return=-1e9"],
+    "explore_3": EXPLORE + ["swarm.max_phases=3"],
+    "explore_40": EXPLORE + ["swarm.iterations=40"],
 }
 EVAL_EVERY = 50  # PPO iterations
 
