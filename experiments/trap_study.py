@@ -87,6 +87,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
     parser.add_argument("--seeds", type=int, default=16)
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds FIRST .. FIRST + seeds - 1 (a confirmation "
+                        "on seeds no variant was chosen on)")
     parser.add_argument("--quick", action="store_true", help="tiny budgets, 2 seeds (a smoke run)")
     parser.add_argument("--out", default="trap_study", help="folder under experiments/results/ (or a path)")
     args = parser.parse_args()
@@ -104,18 +106,20 @@ def main() -> None:
             print(name, flush=True)
             run_dir = Path(work) / name
             summary, curves = train(TASK, BLINES + VARIANTS[name] + (QUICK if args.quick else []), seeds,
-                                    [f"eval_every={EVAL_EVERY}"], run_dir)
+                                    [f"eval_every={EVAL_EVERY}", f"seed={args.first_seed}"], run_dir)
             per_seed[name] = numbers(summary, curves, run_dir, "algo=ahpso_ppo" in VARIANTS[name])
-            rows += [[name, seed] + [f"{per_seed[name][k][seed]:.6g}" for k in per_seed[name]] for seed in range(seeds)]
+            rows += [[name, args.first_seed + seed] + [f"{per_seed[name][k][seed]:.6g}" for k in per_seed[name]]
+                     for seed in range(seeds)]
             for i, seed in zip(*np.nonzero(np.isfinite(curves["return"]) | np.isfinite(curves["eval"]))):
-                curve_rows.append([name, seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]
+                curve_rows.append([name, args.first_seed + seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]
                                   + ["" if np.isnan(v) else f"{v:.6g}" for v in (curves["return"][i, seed],
                                                                                 curves["eval"][i, seed])])
     write_csv(out / "per_seed.csv", ["variant", "seed"] + list(next(iter(per_seed.values()))), rows, s)
     write_csv(out / "curves.csv.gz", ["variant", "seed", "iteration", "env_steps", "return_mean", "eval_return"],
               sorted(curve_rows, key=lambda r: (names.index(r[0]), r[1], r[2])), s)
 
-    lines = [f"# Escaping the trap: {TASK}, {seeds} paired seeds (0-{seeds - 1}); IQM [95% CI]", "",
+    first, last = args.first_seed, args.first_seed + seeds - 1
+    lines = [f"# Escaping the trap: {TASK}, {seeds} paired seeds ({first}-{last}); IQM [95% CI]", "",
              f"gymnax-blines' PPO setting, 1M PPO env steps. Solved: the training return holds "
              f"{THRESHOLD[TASK]:g} for {HOLD} PPO iterations in a row within {BUDGET:,} real env steps (the "
              "phase's counted). P: paired over the seeds, the share where the row solves and the other does "
@@ -132,10 +136,11 @@ def main() -> None:
                      + f" | {fmt(stats.iqm_ci(num['final_eval_return']), 1)} | "
                      + (f"{fmt(stats.iqm_ci(num['phase_env_steps']), 0)} | "
                         f"{int((num['phase_gbest_return'] >= THRESHOLD[TASK]).sum())}/{seeds} |" if hybrid else "| |"))
-    if "explore" in per_seed and "no_search" in per_seed:
-        lines += ["", "Search against the no-search control (the best start draw adopted, no swarm move): "
-                  f"P(explore solves, no_search does not) = "
-                  f"{paired(per_seed['explore']['solved'], per_seed['no_search']['solved'])}."]
+    explorers = [n for n in per_seed if n.startswith("explore")]
+    if explorers and "no_search" in per_seed:
+        lines += ["", "Search against the no-search control (the best start draw adopted, no swarm move), P(the "
+                  "row solves, no_search does not):", ""]
+        lines += [f"- {n}: {paired(per_seed[n]['solved'], per_seed['no_search']['solved'])}" for n in explorers]
     write_md(out / "table.md", "\n".join(lines) + "\n", s)
     print("\n".join(lines))
     print(stamp_lines(s))

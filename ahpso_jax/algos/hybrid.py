@@ -64,8 +64,10 @@ followed by one swarm phase; the trainer scans cycles. A phase:
 - leaving PPO's basin (not the paper; off by default): `swarm.start=fresh` starts particles 1..
   as new actors from the network's initialiser (output layer x `swarm.start_gain`; `fresh_start`),
   and `swarm.max_phases` runs phases in the first N cycles only (the cycle's index is the scan's,
-  the same for every seed: a real branch under vmap). docs/ahpso.md and docs/results.md ("A phase
-  from fresh starts finds the flag") say what they found.
+  the same for every seed: a real branch under vmap); `swarm.actor_hold=N` lets PPO's next N
+  iterations after an adopted actor (one other than PPO's) move the critic only, so the critic
+  values the found behaviour before PPO's steps move it. docs/ahpso.md and docs/results.md ("The
+  swarm escapes the trap") say what they found.
 - Adam's moments of PPO's optimiser are kept: gbest sits within a few swarm
   steps of the PPO actor (velocities and the mutation's jumps clipped to
   `swarm.v_max` a step), so the moment estimates still describe the local
