@@ -179,6 +179,54 @@ def trap_never_evaluated_at_the_flag() -> str:
 
 
 @functools.cache
+def trap_study(study: str = "trap_study") -> dict:
+    return table(RESULTS / study / "per_seed.csv", key="variant")
+
+
+def trap_study_row(variant: str, study: str = "trap_study") -> str:
+    """A row of results.md's trap-study table: solved, P(solved) against PPO (marked where its CI
+    clears 0.5), the real env steps to solve, the final evaluation return and the phase's real steps."""
+    x, ppo = trap_study(study)[variant], trap_study(study)["ppo"]
+    n = len(x["solved"])
+    cells = [f"{int(x['solved'].sum())}/{n}"]
+    point, low, high, _ = stats.paired_improvement(x["solved"], ppo["solved"])
+    cells.append("" if variant == "ppo" else f"{point:.2f} [{low:.2f}, {high:.2f}]" + (" **+**" if low > 0.5 else ""))
+    to_solve = x["env_steps_to_solve"][np.isfinite(x["env_steps_to_solve"])]
+    cells.append("{:,.0f} [{:,.0f}, {:,.0f}]".format(*stats.iqm_ci(to_solve)) if len(to_solve) else "n/a")
+    cells.append("{:,.1f} [{:,.1f}, {:,.1f}]".format(*stats.iqm_ci(x["final_eval_return"])))
+    phase = x["phase_env_steps"]
+    cells.append("{:,.0f} [{:,.0f}, {:,.0f}]".format(*stats.iqm_ci(phase)) if phase.any() else "")
+    return "| " + " | ".join(cells) + " |"
+
+
+def trap_search_vs_no_search(variant: str, study: str = "trap_study") -> str:
+    x = trap_study(study)
+    return f"P = {paired(x[variant]['solved'], x['no_search']['solved'])}"
+
+
+def phase_found(variant: str, study: str = "trap_study") -> str:
+    g = trap_study(study)[variant]["phase_gbest_return"]
+    return f"{int((g >= 90).sum())} of {len(g)}"
+
+
+def hold_rows(variant: str) -> list[dict]:
+    return [r for r in read_csv(RESULTS / "trap_adoption_hold.csv")[1] if r["variant"] == variant]
+
+
+def hold_kept() -> str:
+    """trap_adoption_hold: with actor_hold=50 the seeds whose phase found the flag solve; with 0 and 10
+    none still reaches it at iteration 20."""
+    at20 = {v: max(float(r["eval_at_20"]) for r in hold_rows(v) if found_the_flag(r))
+            for v in ("fresh_preserve", "fresh_preserve_hold10")}
+    held = hold_rows("fresh_preserve_hold50")
+    found = [r for r in held if found_the_flag(r)]
+    return (f"without the hold and with 10 iterations of it no seed's evaluation at iteration 20 reaches the flag "
+            f"(at most {max(at20.values()):.1f}); with 50, the {len(found)} of {len(held)} seeds whose phase found "
+            f"it all solve ({sum(r['solved'] == '1' for r in found)} of {len(found)}, final evaluations "
+            + ", ".join(f"{float(r['final_eval_return']):.1f}" for r in found) + ")")
+
+
+@functools.cache
 def swarm_bench() -> dict:
     """{(bounds, problem, dim, algo): median final best f} of bench_swarm.csv."""
     _, rows = read_csv(RESULTS / "bench_swarm.csv")
@@ -345,6 +393,17 @@ CLAIMS = [
     ("trap: RL Zoo's MountainCar-v0", "docs/results.md", lambda: "MountainCar-v0 | " + trap_row("mc_sb3_zoo")),
     ("trap: PPO found the flag and left it", "docs/results.md", trap_found_the_flag),
     ("trap: no evaluation at the flag", "docs/results.md", trap_never_evaluated_at_the_flag),
+    *((f"trap study: {v}", "docs/results.md", functools.partial(lambda v: f"| {v} | " + trap_study_row(v), v))
+      for v in ("ppo", "ppo_norm", "ppo_wide", "explore", "no_search", "explore_3", "explore_40")),
+    ("trap study confirmed: explore_40", "docs/results.md", lambda: (
+        "| explore_40, seeds 16-31 | " + trap_study_row("explore_40", "trap_study_confirm"))),
+    ("trap study: search against no search", "docs/results.md", lambda: (
+        f"explore_40 against no_search {trap_search_vs_no_search('explore_40')} on seeds 0-15 and "
+        f"{trap_search_vs_no_search('explore_40', 'trap_study_confirm')} on seeds 16-31")),
+    ("trap study: the first phase found the flag", "docs/results.md", lambda: (
+        f"the first phase's gbest reaches the flag on {phase_found('explore')} seeds with 20 swarm iterations and "
+        f"{phase_found('explore_40')} with 40 ({phase_found('explore_40', 'trap_study_confirm')} on seeds 16-31)")),
+    ("trap_adoption_hold: the critic first keeps the flag", "docs/results.md", hold_kept),
     ("bench_swarm: the lowest medians", "docs/ahpso.md", lowest_counts),
     ("bench_swarm: 30-D sphere, bounded", "docs/ahpso.md", lambda: (
         f"30-D sphere, bounded: {swarm_bench()['bounded', 'sphere', 30, 'ahpso']:,.0f} against "
