@@ -108,7 +108,7 @@ def main() -> None:
             summary, curves = train(TASK, BLINES + VARIANTS[name] + (QUICK if args.quick else []), seeds,
                                     [f"eval_every={EVAL_EVERY}", f"seed={args.first_seed}"], run_dir)
             per_seed[name] = numbers(summary, curves, run_dir, "algo=ahpso_ppo" in VARIANTS[name])
-            rows += [[name, args.first_seed + seed] + [f"{per_seed[name][k][seed]:.6g}" for k in per_seed[name]]
+            rows += [[name, args.first_seed + seed] + [f"{per_seed[name][k][seed]:.10g}" for k in per_seed[name]]
                      for seed in range(seeds)]
             for i, seed in zip(*np.nonzero(np.isfinite(curves["return"]) | np.isfinite(curves["eval"]))):
                 curve_rows.append([name, args.first_seed + seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]

@@ -196,7 +196,7 @@ def trap_study_row(variant: str, study: str = "trap_study") -> str:
     cells.append("{:,.1f} [{:,.1f}, {:,.1f}]".format(*stats.iqm_ci(x["final_eval_return"])))
     phase = x["phase_env_steps"]
     cells.append("{:,.0f} [{:,.0f}, {:,.0f}]".format(*stats.iqm_ci(phase)) if phase.any() else "")
-    return "| " + " | ".join(cells) + " |"
+    return " | ".join(cells) + " |"
 
 
 def trap_search_vs_no_search(variant: str, study: str = "trap_study") -> str:
@@ -401,9 +401,12 @@ CLAIMS = [
         f"explore_40 against no_search {trap_search_vs_no_search('explore_40')} on seeds 0-15 and "
         f"{trap_search_vs_no_search('explore_40', 'trap_study_confirm')} on seeds 16-31")),
     ("trap study: the first phase found the flag", "docs/results.md", lambda: (
-        f"the first phase's gbest reaches the flag on {phase_found('explore')} seeds with 20 swarm iterations and "
+        f"first phase's gbest reaches the flag on {phase_found('explore')} seeds with 20 swarm iterations and "
         f"{phase_found('explore_40')} with 40 ({phase_found('explore_40', 'trap_study_confirm')} on seeds 16-31)")),
     ("trap_adoption_hold: the critic first keeps the flag", "docs/results.md", hold_kept),
+    ("README: the swarm escapes the trap", "README.md", lambda: "solves MountainCarContinuous-v0 on {} seeds and on {} "
+     "fresh ones".format(*(f"{int(trap_study(st)['explore_40']['solved'].sum())} of 16"
+                           for st in ("trap_study", "trap_study_confirm")))),
     ("bench_swarm: the lowest medians", "docs/ahpso.md", lowest_counts),
     ("bench_swarm: 30-D sphere, bounded", "docs/ahpso.md", lambda: (
         f"30-D sphere, bounded: {swarm_bench()['bounded', 'sphere', 30, 'ahpso']:,.0f} against "

@@ -72,7 +72,9 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   steps of the PPO actor (velocities and the mutation's jumps clipped to
   `swarm.v_max` a step), so the moment estimates still describe the local
   gradient scale; resetting them would restart Adam's bias correction and
-  distort the next steps' sizes.
+  distort the next steps' sizes. A fresh start's gbest is far from PPO's actor; under
+  `swarm.actor_hold` the held iterations still step Adam with the gradients at the adopted actor
+  (only its weights are kept), so by the hold's end its moments describe the adopted actor.
 
 PPO's random stream is not touched by the swarm (the swarm draws from its own
 key), so `swarm.iterations=0` trains exactly as `algo=ppo` (tested bit for
