@@ -72,6 +72,12 @@ VARIANTS = {
     # gbest is the PPO actor; the phase costs 5 greedy episodes beside the 4 reused ones.
     "reuse_no_search": (LEAN + ["swarm.reuse=ppo_batch", "swarm.init_scale=0", "swarm.stop_at_return=-1e9"],
                         "the control: lean_reuse's episodes reused, the search switched off"),
+    # trap_study.py's explore_40, the configuration that escapes MountainCarContinuous-v0's trap
+    "explore": (HYBRID + ["ppo.normalize_obs=true", "ppo.normalize_obs_preserve=true", "swarm.start=fresh",
+                          "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
+                          "swarm.stop_at_return={threshold}", "swarm.actor_hold=50"],
+                "one phase of 40 iterations from fresh actors after PPO's first iteration, stopped at the "
+                "threshold, then 50 critic-only PPO iterations; observations normalised"),
 }
 EVAL_EVERY = 10  # PPO iterations (a multiple of every variant's swarm.interval)
 MAX_OVERSPEND = 20  # a hybrid whose phases could spend more than this x B real steps gets fewer cycles
@@ -109,8 +115,10 @@ def hybrid_cycles(task: str, overrides: list[str], extra: list[str]) -> tuple[in
     budget = ppo_budget(task, extra)
     per_cycle_ppo = cfg.ppo.num_envs * cfg.ppo.num_steps * cfg.swarm.interval
     full = cycles = budget // per_cycle_ppo
-    per_cycle = per_cycle_ppo + phase_upper_bound(cfg, training.make_env(cfg).max_episode_steps)
-    if cycles * per_cycle > MAX_OVERSPEND * budget:
+    bound = phase_upper_bound(cfg, training.make_env(cfg).max_episode_steps)
+    per_cycle = per_cycle_ppo + bound
+    phases = cycles if cfg.swarm.max_phases is None else min(cycles, cfg.swarm.max_phases)
+    if cycles * per_cycle_ppo + phases * bound > MAX_OVERSPEND * budget:
         cycles = min(cycles, math.ceil(SPARE * budget / per_cycle) + 1)
     return cycles, per_cycle_ppo, full
 
