@@ -250,9 +250,10 @@ def make_ppo(env: Env, cfg, num_iterations: int):
         """One PPO iteration. `reused`: recorded episodes of the current actor (the hybrid's
         `swarm.reuse=ppo_batch`), trained on beside the rollout in the same epochs and minibatches
         (the minibatches grow; their number, and so Adam's step count, stays). `train_actor`: a
-        traced bool (the hybrid's `swarm.actor_hold`); where false the epochs' steps leave the
-        actor's weights as they were and move the critic only (Adam's state steps as always; the
-        observation statistics update as always). None: both learn, as PPO does."""
+        traced bool (the hybrid's `swarm.actor_hold`); where false the actor's weights are put back
+        after the epochs as they were before them (its steps within the epochs are dropped), so only
+        the critic moves; Adam's state, the global-norm clip over both networks' gradients and the
+        observation statistics step as always. None: both learn, as PPO does."""
         key, k_roll, k_epochs = jax.random.split(state.key, 3)
         env_state, traj = rollout(state.params["actor"], state.env_state, k_roll)
         obs, action, logp, reward, terminated, done, final_obs, episode_return = traj
