@@ -404,6 +404,11 @@ CLAIMS = [
         f"first phase's gbest reaches the flag on {phase_found('explore')} seeds with 20 swarm iterations and "
         f"{phase_found('explore_40')} with 40 ({phase_found('explore_40', 'trap_study_confirm')} on seeds 16-31)")),
     ("trap_adoption_hold: the critic first keeps the flag", "docs/results.md", hold_kept),
+    *((f"trap study on the five tasks: {task}", "docs/results.md", functools.partial(lambda task, n: (
+        f"| {task} ({n}) | " + " | ".join(versus_ppo("swarm_study_explore", task, "explore", f"return_at_{b}B")
+                                        for b in ("0.25", "0.5", "1.0")) + " |"), task, n))
+      for task, n in (("cartpole", 292), ("inverted_pendulum", 146), ("gymnax/Pendulum-v1", 100),
+                      ("gymnax/Acrobot-v1", 200))),
     ("README: the swarm escapes the trap", "README.md", lambda: "solves MountainCarContinuous-v0 on {} seeds and on {} "
      "fresh ones".format(*(f"{int(trap_study(st)['explore_40']['solved'].sum())} of 16"
                            for st in ("trap_study", "trap_study_confirm")))),
