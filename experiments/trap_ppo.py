@@ -90,6 +90,15 @@ def numbers(task: str, summary: dict, curves: dict) -> dict:
             "train_s": np.full(filled.shape[1], summary["train_time_s"])}
 
 
+def rows_of_curves(name: str, curves: dict, first_seed: int = 0) -> list[list]:
+    """`curves.csv.gz` rows (name, seed, iteration, env_steps, return_mean, eval_return) of the
+    iterations with a finished episode or an evaluation (most have neither: an episode lasts up
+    to 999 steps); seeds numbered from `first_seed`."""
+    return [[name, first_seed + seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]
+            + ["" if np.isnan(v) else f"{v:.6g}" for v in (curves["return"][i, seed], curves["eval"][i, seed])]
+            for i, seed in zip(*np.nonzero(np.isfinite(curves["return"]) | np.isfinite(curves["eval"])))]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--settings", default=",".join(SETTINGS), help=f"comma-separated, of {', '.join(SETTINGS)}")
@@ -115,12 +124,7 @@ def main() -> None:
             per_seed[name] = numbers(task, summary, curves)
             rows += [[name, task, seed] + [f"{per_seed[name][k][seed]:.6g}" for k in per_seed[name]]
                      for seed in range(seeds)]
-            # the iterations with a finished episode or an evaluation (most have neither: an episode
-            # lasts up to 999 steps)
-            for i, seed in zip(*np.nonzero(np.isfinite(curves["return"]) | np.isfinite(curves["eval"]))):
-                curve_rows.append([name, seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]
-                                  + ["" if np.isnan(v) else f"{v:.6g}" for v in (curves["return"][i, seed],
-                                                                                curves["eval"][i, seed])])
+            curve_rows += rows_of_curves(name, curves)
     header = ["setting", "task", "seed"] + list(next(iter(per_seed.values())))
     write_csv(out / "per_seed.csv", header, rows, s)
     write_csv(out / "curves.csv.gz", ["setting", "seed", "iteration", "env_steps", "return_mean", "eval_return"],

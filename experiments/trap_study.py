@@ -40,7 +40,7 @@ from ahpso_jax import host_devices, stats
 from ahpso_jax.run.run_dir import forward_fill
 from common import RESULTS, stamp, stamp_lines, write_csv, write_md
 from reproduce import fmt, read_columns, train
-from trap_ppo import HOLD, QUICK, SETTINGS, THRESHOLD
+from trap_ppo import HOLD, QUICK, SETTINGS, THRESHOLD, rows_of_curves
 
 TASK, BLINES = SETTINGS["mcc_gymnax_blines"][:2]
 BUDGET = 1_000_000  # real env steps (PPO's and the phase's) within which a seed must solve
@@ -110,10 +110,7 @@ def main() -> None:
             per_seed[name] = numbers(summary, curves, run_dir, "algo=ahpso_ppo" in VARIANTS[name])
             rows += [[name, args.first_seed + seed] + [f"{per_seed[name][k][seed]:.10g}" for k in per_seed[name]]
                      for seed in range(seeds)]
-            for i, seed in zip(*np.nonzero(np.isfinite(curves["return"]) | np.isfinite(curves["eval"]))):
-                curve_rows.append([name, args.first_seed + seed, i + 1, f"{curves['env_steps'][i, seed]:.0f}"]
-                                  + ["" if np.isnan(v) else f"{v:.6g}" for v in (curves["return"][i, seed],
-                                                                                curves["eval"][i, seed])])
+            curve_rows += rows_of_curves(name, curves, args.first_seed)
     write_csv(out / "per_seed.csv", ["variant", "seed"] + list(next(iter(per_seed.values()))), rows, s)
     write_csv(out / "curves.csv.gz", ["variant", "seed", "iteration", "env_steps", "return_mean", "eval_return"],
               sorted(curve_rows, key=lambda r: (names.index(r[0]), r[1], r[2])), s)
