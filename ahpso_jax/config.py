@@ -149,6 +149,11 @@ class SwarmConfig(_OptimiserOptions):
     # after a phase adopts an actor other than PPO's, PPO's next actor_hold iterations move its critic only
     # (not the paper): the critic learns the adopted actor's values before PPO's steps move it
     actor_hold: int = 0
+    # a phase only while PPO is stuck (not the paper; null: off): the cycle's phase runs once PPO's mean
+    # training return has not risen more than stuck_margin above its best in stuck_after returns in a
+    # row (iterations that ended episodes; hybrid.stuck_count); a phase that runs starts the count again
+    stuck_after: Optional[int] = None
+    stuck_margin: float = 0.0
     # budgets (null: Algorithm 1, every phase whole but for the exact stop at the task's maximum return,
     # hybrid.search). A phase stops once gbest's fitness return reaches stop_at_return or after `patience`
     # evaluations in a row without a gbest improvement; no phase runs in a cycle whose mean training
@@ -180,6 +185,11 @@ class SwarmConfig(_OptimiserOptions):
         _require(s.start_gain > 0, f"swarm.start_gain={s.start_gain} must be > 0")
         _require(s.max_phases is None or s.max_phases >= 1,
                  f"swarm.max_phases={s.max_phases} must be >= 1 (or null: a phase every cycle)")
+        _require(s.stuck_after is None or s.stuck_after >= 1,
+                 f"swarm.stuck_after={s.stuck_after} must be >= 1 (or null: phases whether or not PPO is stuck)")
+        _require(s.stuck_margin >= 0, f"swarm.stuck_margin={s.stuck_margin} must be >= 0")
+        _require(s.stuck_margin == 0 or s.stuck_after is not None,
+                 f"swarm.stuck_margin={s.stuck_margin} needs swarm.stuck_after (the detector it tunes is off)")
         _require(s.actor_hold >= 0, f"swarm.actor_hold={s.actor_hold} must be >= 0 (0: PPO's steps move the actor "
                                     "from the first iteration after a phase)")
         _require(s.actor_hold == 0 or s.reuse == "none",

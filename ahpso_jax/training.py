@@ -37,7 +37,7 @@ from ahpso_jax import envs
 from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.algos import networks, registry
 from ahpso_jax.algos.evaluation import make_evaluate
-from ahpso_jax.tracing import trace_once
+from ahpso_jax.tracing import ROWS, trace_once
 
 
 PROGRESS_REPORTS = 256  # at most, a run; a run sharded over devices: SHARDED_PROGRESS_REPORTS
@@ -175,7 +175,7 @@ def seed_batching(deterministic: bool, num_local: int) -> Callable:
         return map_seeds
     if num_local == 1:
         return lambda f, xs: jax.tree.map(lambda y: y[None], f(jax.tree.map(lambda x: x[0], xs)))
-    return lambda f, xs: jax.vmap(f)(xs)
+    return lambda f, xs: jax.vmap(f, axis_name=ROWS)(xs)  # named: `tracing.any_row`
 
 
 class DeviceWiring(NamedTuple):

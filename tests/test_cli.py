@@ -102,6 +102,9 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     (["swarm.start_gain=0"], "swarm.start_gain=0.0 must be > 0"),
     (["swarm.max_phases=0"], "swarm.max_phases=0 must be >= 1"),
     (["swarm.actor_hold=-1"], "swarm.actor_hold=-1 must be >= 0"),
+    (["swarm.stuck_after=0"], "swarm.stuck_after=0 must be >= 1"),
+    (["swarm.stuck_after=5", "swarm.stuck_margin=-1"], "swarm.stuck_margin=-1.0 must be >= 0"),
+    (["swarm.stuck_margin=1"], "swarm.stuck_margin=1.0 needs swarm.stuck_after"),
     (["swarm.actor_hold=3", "swarm.reuse=ppo_batch"], "swarm.actor_hold=3 needs swarm.reuse=none"),
     (["ppo.normalize_obs_preserve=true"], "ppo.normalize_obs_preserve=true needs ppo.normalize_obs=true"),
 ])

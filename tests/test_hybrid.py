@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
 
-from ahpso_jax import config, training
+from ahpso_jax import config, tracing, training
 from ahpso_jax.algos import hybrid, networks, ppo
 from ahpso_jax.algos.evaluation import Episodes, make_evaluate
 
@@ -483,6 +483,110 @@ def test_skip_above_runs_no_phase_while_ppos_return_is_above_it():
     assert np.isnan(float(skipped_phase["swarm_gain"])) and int(skipped_phase["env_steps_swarm_phase"]) == 0
     chex.assert_trees_all_close(ran.ppo.params, on.ppo.params, rtol=1e-6, atol=1e-7)
     assert int(ran_phase["env_steps_swarm_phase"]) == int(on_phase["env_steps_swarm_phase"]) > 0
+
+
+def stuck_rule(returns, margin, best=-np.inf, since=0):
+    """The stuck detector's rule in plain Python: a return above best + margin is the new best and
+    restarts the count; any other return counts one more; NaN (no episode ended) counts nothing."""
+    for r in returns:
+        best, since = (r, 0) if r > best + margin else (best, since + (not np.isnan(r)))
+    return best, since
+
+
+def test_the_stuck_detector_counts_the_iterations_since_the_return_last_rose_by_the_margin():
+    """`hybrid.stuck_count` on a hand-made sequence of training returns: with margin 1 the creep from
+    -5 to -4.25 is no rise and NaN (no episode ended) is not counted; with margin 0 every new best
+    is one. Two cycles of four iterations carry the count as one cycle of eight does."""
+    returns = np.array([np.nan, -5.0, -4.5, -4.25, -3.0, np.nan, -3.5, -2.75], np.float32)
+    start = (jnp.float32(-jnp.inf), jnp.int32(0))
+    for margin, want in ((1.0, (-3.0, 2)), (0.0, (-2.75, 0)), (10.0, (-5.0, 5))):
+        assert stuck_rule(returns, margin) == want
+        best, since = hybrid.stuck_count(*start, jnp.asarray(returns), margin)
+        assert (float(best), int(since)) == want, margin
+        carried = hybrid.stuck_count(*hybrid.stuck_count(*start, jnp.asarray(returns[:4]), margin),
+                                     jnp.asarray(returns[4:]), margin)
+        assert (float(carried[0]), int(carried[1])) == want, margin
+    assert [int(hybrid.stuck_count(*start, jnp.asarray(returns[:n]), 1.0)[1]) for n in range(1, 9)] == \
+        [0, 0, 1, 2, 0, 0, 1, 2]
+
+
+@pytest.mark.slow
+def test_a_phase_runs_only_once_ppos_return_has_been_stuck_for_stuck_after_returns():
+    """`swarm.stuck_after=K`: a cycle runs its phase exactly where the count since the training
+    return last rose by `swarm.stuck_margin` (the rule above, recomputed from the cycle's returns)
+    reaches K, and a phase that runs starts the count again. Five PPO iterations a cycle; margin
+    1000 (no rise after the first return): K=4 runs in every cycle, K=6 in the second only (the
+    first counts at most 4 returns after its first, the third at most 5 since the phase)."""
+    for k, want in ((4, [True, True, True]), (6, [False, True, False])):
+        cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.stuck_margin=1000",
+                                  f"swarm.stuck_after={k}"])
+        init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 15)
+        cycle = jax.jit(cycle)
+        state, best, since, ran = init(jax.random.PRNGKey(4)), -np.inf, 0, []
+        for index in range(3):
+            state, ppo_metrics, phase_metrics = cycle(state, index)
+            best, since = stuck_rule(np.asarray(ppo_metrics["return_mean"]), 1000.0, best, since)
+            ran.append(int(phase_metrics["env_steps_swarm_phase"]) > 0)
+            assert ran[-1] == (since >= k) and np.isnan(float(phase_metrics["swarm_gain"])) != ran[-1]
+            since = 0 if ran[-1] else since
+            assert (float(state.stuck[0]), int(state.stuck[1])) == (np.float32(best), since)
+        assert ran == want, k
+
+
+@pytest.mark.slow
+def test_the_stuck_detector_does_not_count_the_returns_of_held_iterations():
+    """With `swarm.actor_hold=2` the two iterations after an adopted actor do not move it, so their
+    returns are no evidence that PPO is stuck: the count stays where the phase left it (0) through
+    them, so no phase runs there, and counts again after. One PPO iteration a cycle, K=1 and margin
+    1000: a phase runs in the second cycle (the first return only sets the best), adopts an actor
+    other than PPO's, and the next runs in the fifth (counted, each of cycles 3 and 4 would run one)."""
+    cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.interval=1", "swarm.actor_hold=2",
+                              "swarm.stuck_after=1", "swarm.stuck_margin=1000"])
+    init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
+    cycle = jax.jit(cycle)
+    state, ran, holds, returns = init(jax.random.PRNGKey(4)), [], [], []
+    for index in range(5):
+        state, ppo_metrics, phase_metrics = cycle(state, index)
+        ran.append(int(phase_metrics["env_steps_swarm_phase"]) > 0)
+        holds.append(int(state.hold))
+        returns.append(float(ppo_metrics["return_mean"][0]))
+    assert np.isfinite(returns).all()  # every iteration ends episodes here: each would count
+    assert holds[:4] == [0, 2, 1, 0]  # the second cycle's phase adopted an actor other than PPO's
+    assert ran == [False, True, False, False, True]
+
+def test_any_row_is_one_flag_for_the_trainers_batch_and_each_rows_own_elsewhere():
+    """`tracing.any_row`: under the trainer's vmap (axis ROWS) one value for every row, so a cond on
+    it is a real branch (one `cond` in the program, no select); without the axis, the row's own flag."""
+    flags = jnp.array([False, True, False])
+    named = jax.vmap(tracing.any_row, axis_name=tracing.ROWS)
+    np.testing.assert_array_equal(named(flags), [True, True, True])
+    np.testing.assert_array_equal(named(jnp.zeros(3, bool)), [False, False, False])
+    np.testing.assert_array_equal(jax.vmap(tracing.any_row)(flags), flags)
+    assert bool(tracing.any_row(jnp.bool_(True))) and not bool(tracing.any_row(jnp.bool_(False)))
+    branch = lambda x, f: jax.lax.cond(tracing.any_row(f), jnp.sin, jnp.cos, x)  # noqa: E731
+    text = str(jax.make_jaxpr(jax.vmap(branch, axis_name=tracing.ROWS))(jnp.ones(3), flags))
+    assert "cond[" in text and "select_n" not in text
+
+
+@pytest.mark.slow
+def test_vmapped_rows_computing_a_phase_only_where_one_runs_it_get_each_their_own_numbers():
+    """The hybrid's skip under the trainer's vmap (the phase computed where any row runs it, then
+    each row's own branch) gives every row bit for bit what the plain vmap (both branches for every
+    row, selected) gives: three cycles of two seeds whose stuck detectors fire on their own returns."""
+    cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.stuck_after=3"])
+    init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 15)
+    keys = jax.random.split(jax.random.PRNGKey(7), 2)
+
+    def three_cycles(keys):
+        state, outs = init(keys), []
+        for index in range(3):
+            state, ppo_metrics, phase_metrics = cycle(state, index)
+            outs.append(phase_metrics)
+        return state, outs
+
+    named = jax.jit(jax.vmap(three_cycles, axis_name=tracing.ROWS))(keys)
+    plain = jax.jit(jax.vmap(three_cycles))(keys)
+    chex.assert_trees_all_equal(named, plain)
 
 
 def test_the_swarms_random_streams_differ_between_seeds_and_from_ppos():

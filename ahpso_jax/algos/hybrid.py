@@ -66,7 +66,10 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   and `swarm.max_phases` runs phases in the first N cycles only (the cycle's index is the scan's,
   the same for every seed: a real branch under vmap); `swarm.actor_hold=N` lets PPO's next N
   iterations after an adopted actor (one other than PPO's) move the critic only, so the critic
-  values the found behaviour before PPO's steps move it. docs/ahpso.md and docs/results.md ("The
+  values the found behaviour before PPO's steps move it; `swarm.stuck_after=K` runs a cycle's
+  phase only once PPO's training return has not risen by more than `swarm.stuck_margin` above its
+  best in K returns in a row (`stuck_count`; the returns of iterations under `actor_hold` are not
+  counted). docs/ahpso.md and docs/results.md ("The
   swarm escapes the trap") say what they found.
 - Adam's moments of PPO's optimiser are kept: gbest sits within a few swarm
   steps of the PPO actor (velocities and the mutation's jumps clipped to
@@ -97,7 +100,7 @@ from ahpso_jax import kernels, swarm
 from ahpso_jax.algos import networks, ppo
 from ahpso_jax.envs import Env
 from ahpso_jax.algos.evaluation import Episodes, make_evaluate, no_episodes
-from ahpso_jax.tracing import trace_once
+from ahpso_jax.tracing import cond_rows, trace_once
 
 # per phase, NaN on iterations without one
 PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
@@ -114,6 +117,7 @@ class HybridState:
     critic_opt_state: Any  # the critic's own Adam, for the phase's value steps
     reused: Any = None  # swarm.reuse=ppo_batch: the last phase's episodes of the adopted actor (Episodes)
     hold: Any = None  # swarm.actor_hold > 0: PPO iterations left whose steps leave the actor alone (int32)
+    stuck: Any = None  # swarm.stuck_after: (best training return, PPO iterations since it rose) (stuck_count)
 
 
 @struct.dataclass
@@ -213,6 +217,21 @@ def stop_rule(max_return: float | None, stop_at_return: float | None, patience: 
     return stop
 
 
+def stuck_count(best, since, returns, margin: float):
+    """The stuck detector (`swarm.stuck_after`, not the paper), over one cycle's PPO iterations'
+    mean training returns, in order: a return above `best + margin` becomes `best` and sets `since` to
+    0; any other finite return adds 1 to `since`; NaN (no episode ended: nothing observed) leaves
+    both. Returns (best, since); `best` starts at -inf, so the first finite return sets it. The
+    cycle's phase runs where `since >= stuck_after`."""
+    def step(carry, r):
+        best, since = carry
+        rose = r > best + margin
+        return (jnp.where(rose, r, best), jnp.where(rose, 0, since + jnp.isfinite(r))), None
+
+    (best, since), _ = jax.lax.scan(step, (best, since), returns)
+    return best, since
+
+
 def search(evaluate_fitness, x0, unravel, fixed, key, swarm_cfg, episodes: int, stop, start=None):
     """Eq 6-21 from x0 (Algorithm 1's "for t <- 1 to T", `swarm.run_population`): the start is
     evaluated, then each move, the last one included, until `stop` holds; a stopped phase is the
@@ -262,7 +281,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
 
     `cycle(state, index=0) -> (state, per-iteration PPO metrics [interval], phase metrics)`, `index`
     the cycle's in the run (the same for every seed, so `swarm.max_phases` is a real branch);
-    `phase(params, critic_opt_state, key, critic_lr) -> Phase`, `params` = {"actor", "critic"}.
+    `phase(params, critic_opt_state, key, critic_lr, active=True) -> Phase`, `params` = {"actor", "critic"}
+    (`active` a traced bool: false, the search stops at its start).
     `chunk_steps`: see `evaluation.py` (None: the env's; a benchmark knob: results do not depend on it).
     """
     s = cfg.swarm
@@ -287,9 +307,13 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         ppo_state = ppo_init(key)
         return HybridState(ppo_state, jax.random.fold_in(key, SWARM_KEY_SALT),
                            critic_optimizer.init(ppo_state.params["critic"]),
-                           nothing_to_reuse, jnp.int32(0) if s.actor_hold else None)
+                           nothing_to_reuse, jnp.int32(0) if s.actor_hold else None,
+                           (jnp.float32(-jnp.inf), jnp.int32(0)) if s.stuck_after else None)
 
-    def phase(params, critic_opt_state, key, critic_lr) -> Phase:
+    def phase(params, critic_opt_state, key, critic_lr, active=True) -> Phase:
+        # `active` false: a row whose phase is computed only to be discarded (a skipping seed vmapped
+        # beside one that runs its phase): its search stops at the start, so it keeps no move alive
+        stop_or_idle = stop if active is True else (lambda st: ~active | (stop(st) if stop else False))
         # Algorithm 1: "Assigning PPO network parameters to particles" (x0; particle 0 is it exactly)
         swarmed, fixed = split_fixed(params["actor"])
         x0, unravel = ravel_pytree(swarmed)
@@ -299,7 +323,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             start = fresh_start(actor, env.obs_size, x0, jax.random.fold_in(k_search, 1), s.num_particles,
                                 s.start_gain)
         # Algorithm 1: "for t <- 1 to T do ... end"
-        final, history = search(evaluate_fitness, x0, unravel, fixed, k_search, swarm_cfg, s.episodes, stop, start)
+        final, history = search(evaluate_fitness, x0, unravel, fixed, k_search, swarm_cfg, s.episodes, stop_or_idle,
+                                start)
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
         real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
         nan = jnp.float32(jnp.nan)
@@ -344,9 +369,9 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             def held_iteration(carry, _):
                 ppo_state, hold = carry
                 ppo_state, metrics = ppo_iteration(ppo_state, None, hold <= 0)
-                return (ppo_state, jnp.maximum(hold - 1, 0)), metrics
+                return (ppo_state, jnp.maximum(hold - 1, 0)), (metrics, hold > 0)
 
-            (ppo_state, hold), ppo_metrics = jax.lax.scan(held_iteration, (state.ppo, hold), None, s.interval)
+            (ppo_state, hold), (ppo_metrics, held) = jax.lax.scan(held_iteration, (state.ppo, hold), None, s.interval)
         elif reuse:  # the cycle's first iteration trains on the last phase's episodes too (if it played any)
             run_ppo = lambda ppo_state, n: jax.lax.scan(lambda st, _: ppo_iteration(st), ppo_state, None, n)  # noqa: E731
             played = state.reused.length.sum() > 0
@@ -357,21 +382,25 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         else:
             ppo_state, ppo_metrics = jax.lax.scan(lambda st, _: ppo_iteration(st), state.ppo, None, s.interval)
         swarm_key, k_phase = jax.random.split(state.swarm_key)
-        critic_opt_state, reused = state.critic_opt_state, state.reused
+        critic_opt_state, reused, stuck = state.critic_opt_state, state.reused, state.stuck
+        if s.stuck_after:  # a held iteration's return is not PPO's progress: not counted (as NaN)
+            returns = ppo_metrics["return_mean"]
+            stuck = stuck_count(*stuck, jnp.where(held, jnp.nan, returns) if s.actor_hold else returns,
+                                s.stuck_margin)
         if swarm_on:  # Algorithm 1: "if Meet the conditions for AHPSO intervention": every interval-th iteration
             # the critic's steps at PPO's learning rate of the moment (annealed as PPO's)
             critic_lr = learning_rate(ppo.update_count(ppo_state.opt_state))
 
-            def run_phase(params, critic_opt_state):
-                result = phase(params, critic_opt_state, k_phase, critic_lr)
+            def run_phase(params, critic_opt_state, active=True):
+                result = phase(params, critic_opt_state, k_phase, critic_lr, active)
                 return result.params, result.critic_opt_state, result.metrics, result.episodes if reuse else None
 
             params = ppo_state.params
-            if s.skip_above is None and s.max_phases is None:
+            if s.skip_above is None and s.max_phases is None and s.stuck_after is None:
                 params, critic_opt_state, phase_metrics, reused = run_phase(params, critic_opt_state)
             else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase),
-                # nor after the first max_phases cycles
-                run_phase, (_, _, shapes, _) = trace_once(run_phase, params, critic_opt_state)
+                # after the first max_phases cycles, or while PPO is not stuck
+                run_phase, (_, _, shapes, _) = trace_once(run_phase, params, critic_opt_state, jnp.bool_(True))
                 none = {k: jnp.full((), jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0, v.dtype)
                         for k, v in shapes.items()}
                 skip = jnp.bool_(False)
@@ -379,8 +408,13 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                     skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
                 if s.max_phases is not None:
                     skip = skip | (jnp.asarray(index) >= s.max_phases)
-                params, critic_opt_state, phase_metrics, reused = jax.lax.cond(
-                    skip, lambda p, c: (p, c, none, nothing_to_reuse), run_phase, params, critic_opt_state)
+                if s.stuck_after:
+                    skip = skip | (stuck[1] < s.stuck_after)
+                    stuck = (stuck[0], jnp.where(skip, stuck[1], 0))  # a phase that runs starts the count again
+                # each row its own branch; the phase computed only where some row of the batch runs it
+                params, critic_opt_state, phase_metrics, reused = cond_rows(
+                    skip, lambda p, c: (p, c, none, nothing_to_reuse), lambda p, c: run_phase(p, c, ~skip),
+                    params, critic_opt_state)
             ppo_state = ppo_state.replace(params=params)
             if s.actor_hold:  # an actor other than PPO's was adopted (a skipped phase's metrics are NaN)
                 moved = (phase_metrics["swarm_accepted"] == 1) & (phase_metrics["swarm_gain"] > 0)
@@ -388,6 +422,6 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         else:
             phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
             phase_metrics.update({k: jnp.int32(0) for k in STEP_METRICS})
-        return HybridState(ppo_state, swarm_key, critic_opt_state, reused, hold), ppo_metrics, phase_metrics
+        return HybridState(ppo_state, swarm_key, critic_opt_state, reused, hold, stuck), ppo_metrics, phase_metrics
 
     return init, cycle, phase

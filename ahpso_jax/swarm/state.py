@@ -30,6 +30,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from ahpso_jax.tracing import cond_rows
+
 
 @struct.dataclass
 class SwarmState:
@@ -125,7 +127,9 @@ def run(evaluate: Callable, init: Callable, move: Callable, key, iterations: int
       of arrays, is recorded in the history beside the swarm's own rows (the hybrid's env steps).
     - `stop(state) -> bool`, checked before each move: once it holds, the remaining iterations
       are skipped (no move, no evaluation; their rows repeat the state and their info is zeros),
-      so a stopped run is the full run cut short. None: every iteration runs.
+      so a stopped run is the full run cut short. None: every iteration runs. Under the
+      trainer's vmapped rows an iteration is computed while any row has not stopped
+      (`tracing.cond_rows`).
     - Keys: `key -> (k_first, k_rest)`, `k_first -> (k_init, k_start)`; the start is evaluated
       with `k_start`, move t and its evaluation with row t of `split(k_rest, (iterations, 2))`.
 
@@ -164,7 +168,8 @@ def run(evaluate: Callable, init: Callable, move: Callable, key, iterations: int
         if stop is None:
             return step(state)
         skipped = {**row(state, jnp.zeros((), bool)), **skipped_info}
-        return jax.lax.cond(stop(state), lambda st: (st, skipped), step, state)
+        # vmapped in the trainer: a move that no row still makes is not computed
+        return cond_rows(stop(state), lambda st: (st, skipped), step, state)
 
     state, rest = jax.lax.scan(body, state, jax.random.split(k_rest, (iterations, 2)))  # one batched split
     return state, jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
