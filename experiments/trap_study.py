@@ -1,6 +1,6 @@
 """Does the swarm escape a trap that holds PPO? MountainCarContinuous-v0, 16 paired seeds.
 
-    cd experiments && python trap_study.py                 # every variant, 16 seeds, ~10 min on 2 cores
+    cd experiments && python trap_study.py                 # every variant, 16 seeds, ~20 min on 2 cores
     python trap_study.py --variants ppo,explore --seeds 4
     python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
 
@@ -20,6 +20,15 @@ published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env step
 - `explore_3`: `explore` with phases in the first 3 cycles (`swarm.max_phases=3`): a seed whose first
   phase found nothing searches again (a phase whose start already holds the flag stops at once);
 - `explore_40`: `explore` with phases of 40 swarm iterations instead of 20.
+- `explore_stuck`: `explore_40` with its phase where PPO is stuck instead of after PPO's first
+  iteration: once the training return has not risen more than 1 above its best in 5 returns in a
+  row (`swarm.stuck_after=5 swarm.stuck_margin=1`), any cycle, never at or above 90
+  (`swarm.skip_above=90`); a phase that finds nothing is followed by another once PPO is stuck again.
+- `swarm_alone`: the control with no PPO after the search: `explore_40` whose hold outlasts the
+  run (`swarm.actor_hold=10000`), so the actor the phase adopts acts, as adopted (its log-std
+  too), for the rest of the run; PPO's iterations only play it (and train the critic). Is the
+  search the whole answer? Only PPO's first iteration, before the phase, moves PPO's own actor
+  (particle 0).
 
 Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
@@ -47,6 +56,7 @@ BUDGET = 1_000_000  # real env steps (PPO's and the phase's) within which a seed
 NORM = ["ppo.normalize_obs=true", "ppo.normalize_obs_preserve=true"]
 EXPLORE = NORM + ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1",
                   "swarm.stop_at_return=90", "swarm.actor_hold=50"]
+SWARM_ALONE_HOLD = 10_000  # more PPO iterations than the run has: PPO never moves the adopted actor
 VARIANTS = {
     "ppo": ["algo=ppo"],
     "ppo_norm": ["algo=ppo"] + NORM,
@@ -55,6 +65,9 @@ VARIANTS = {
     "no_search": EXPLORE + ["swarm.stop_at_return=-1e9"],
     "explore_3": EXPLORE + ["swarm.max_phases=3"],
     "explore_40": EXPLORE + ["swarm.iterations=40"],
+    "explore_stuck": EXPLORE + ["swarm.iterations=40", "swarm.max_phases=null", "swarm.stuck_after=5",
+                                "swarm.stuck_margin=1", "swarm.skip_above=90"],
+    "swarm_alone": EXPLORE + ["swarm.iterations=40", f"swarm.actor_hold={SWARM_ALONE_HOLD}"],
 }
 EVAL_EVERY = 50  # PPO iterations
 
@@ -62,7 +75,7 @@ EVAL_EVERY = 50  # PPO iterations
 def numbers(summary: dict, curves: dict, run_dir: Path, hybrid: bool) -> dict:
     """Per seed: solved within BUDGET real steps (0/1), the real env steps when the threshold first
     held (NaN if never within it), the final evaluation return, the best training return, the
-    phase's real env steps and gbest's return on its fitness episode (NaN without a phase)."""
+    phase's real env steps and the first phase's gbest return on its fitness episode (NaN without a phase)."""
     filled = forward_fill(curves["return"])
     first = stats.first_sustained(filled, THRESHOLD[TASK], HOLD)
     seeds = filled.shape[1]
@@ -71,7 +84,9 @@ def numbers(summary: dict, curves: dict, run_dir: Path, hybrid: bool) -> dict:
     phase_steps, gbest = np.zeros(seeds), np.full(seeds, np.nan)
     if hybrid:
         steps, best = read_columns(run_dir, "env_steps_swarm", "swarm_best_return")  # steps: cumulative
-        phase_steps, gbest = steps[-1], best[0]
+        ran = np.isfinite(best)  # the cycles whose phase ran: gbest's return of the first one
+        phase_steps = steps[-1]
+        gbest = np.where(ran.any(axis=0), best[ran.argmax(axis=0), np.arange(seeds)], np.nan)
     return {"solved": solved.astype(float), "env_steps_to_solve": np.where(solved, at, np.nan),
             "final_eval_return": np.array(summary["final_return"], float),
             "best_training_return": np.nanmax(curves["return"], axis=0),
@@ -138,6 +153,9 @@ def main() -> None:
         lines += ["", "Search against the no-search control (the best start draw adopted, no swarm move), P(the "
                   "row solves, no_search does not):", ""]
         lines += [f"- {n}: {paired(per_seed[n]['solved'], per_seed['no_search']['solved'])}" for n in explorers]
+    if "explore_40" in per_seed and "swarm_alone" in per_seed:
+        lines += ["", "PPO after the search against the search alone, P(explore_40 solves, swarm_alone does not): "
+                  + paired(per_seed["explore_40"]["solved"], per_seed["swarm_alone"]["solved"])]
     write_md(out / "table.md", "\n".join(lines) + "\n", s)
     print("\n".join(lines))
     print(stamp_lines(s))

@@ -9,6 +9,7 @@ file must also carry its stamp (`experiments/common.py`).
 
 from __future__ import annotations
 
+import collections
 import functools
 import json
 import sys
@@ -74,6 +75,14 @@ def versus_ppo(study: str, task: str, variant: str, column: str) -> str:
     x, y = swarm_study(study)[task, variant][column], swarm_study(study)[task, "ppo"][column]
     ok = np.isfinite(x) & np.isfinite(y)
     return paired(x[ok], y[ok])
+
+
+def phase_steps(study: str, task: str, variant: str) -> str:
+    """A swarm study's "real steps per phase" cell for (task, variant), from its table.md (the
+    per-seed file has no phase column)."""
+    text = (RESULTS / study / "table.md").read_text()
+    row = next(line for line in text.splitlines() if line.startswith(f"| {task} (") and f"| {variant} |" in line)
+    return row.strip("|").split("|")[-2].strip()
 
 
 @functools.cache
@@ -207,6 +216,53 @@ def trap_search_vs_no_search(variant: str, study: str = "trap_study") -> str:
 def phase_found(variant: str, study: str = "trap_study") -> str:
     g = trap_study(study)[variant]["phase_gbest_return"]
     return f"{int((g >= 90).sum())} of {len(g)}"
+
+
+def search_alone() -> str:
+    """trap_study_stuck: the reruns of ppo and explore_40 are the study's, and what swarm_alone does."""
+    x, before = trap_study("trap_study_stuck"), trap_study()
+    for v in ("ppo", "explore_40"):
+        for k in x[v]:
+            np.testing.assert_array_equal(x[v][k], before[v][k], err_msg=f"{v} {k}")
+    a = x["swarm_alone"]
+    assert (a["phase_gbest_return"] >= 90).all()
+    return (f"no seed's training return holds 90 (the best iteration's is {a['best_training_return'].max():.1f} at "
+            f"most) and its deterministic return on fresh episodes is {stats.iqm(a['final_eval_return']):.1f} "
+            f"({int((a['final_eval_return'] >= 90).sum())} of 16 seeds at 90 or more). explore_40 against swarm_alone: "
+            f"P(solved) =\n  {paired(x['explore_40']['solved'], a['solved'])}")
+
+
+def stuck_costs() -> str:
+    s = trap_study("trap_study_stuck")["explore_stuck"]
+    steps, final = s["phase_env_steps"] / 1e6, s["final_eval_return"]
+    return (f"The phases take {steps.min():.1f}M to {steps.max():.1f}M real steps a seed, so {int(s['solved'].sum())} "
+            f"of 16 seeds solve within 1M real steps, although every seed ends at the flag (final deterministic "
+            f"returns {final.min():.1f} to {final.max():.1f})")
+
+
+def stuck_phases() -> str:
+    """explore_stuck's phases in its committed curves: a rise of the real steps beyond PPO's 512 an
+    iteration between two recorded iterations (so two phases between records count as one)."""
+    _, rows = read_csv(RESULTS / "trap_study_stuck" / "curves.csv.gz")
+    seeds = collections.defaultdict(list)
+    for r in rows:
+        if r["variant"] == "explore_stuck":
+            seeds[int(r["seed"])].append((int(r["iteration"]), float(r["env_steps"])))
+    firsts, counts, costs = [], [], []
+    for recorded in seeds.values():
+        extra = [steps - it * 512 for it, steps in sorted(recorded)]
+        jumps = [(it, b - a) for (it, _), a, b in zip(sorted(recorded), [0.0] + extra, extra) if b > a]
+        firsts.append(jumps[0][0])
+        counts.append(len(jumps))
+        costs += [c for _, c in jumps]
+    late = sorted(f for f in firsts if f >= 800)
+    early = sorted(f for f in firsts if f < 800)
+    return (f"the first phase runs at PPO iteration {late[0]} or {late[-1]} of 1,953 on {len(late)} of 16 seeds "
+            f"({late[0] * 512 / 1e3:.0f}k-{late[-1] * 512 / 1e3:.0f}k real steps of PPO first; "
+            f"{' and '.join(map(str, early))} on the other two). After the flag is "
+            f"found it fires again and again, wherever the stochastic training return sits below 90 without rising: "
+            f"the curves show at least {min(counts)} to {max(counts)} phases a seed, and "
+            f"{np.mean(np.array(costs) < 30_000):.0%} of them cost under 30k real steps")
 
 
 def hold_rows(variant: str) -> list[dict]:
@@ -404,11 +460,22 @@ CLAIMS = [
         f"first phase's gbest reaches the flag on {phase_found('explore')} seeds with 20 swarm iterations and "
         f"{phase_found('explore_40')} with 40 ({phase_found('explore_40', 'trap_study_confirm')} on seeds 16-31)")),
     ("trap_adoption_hold: the critic first keeps the flag", "docs/results.md", hold_kept),
+    *((f"trap study, stuck and alone: {v}", "docs/results.md",
+       functools.partial(lambda v: f"| {v} | " + trap_study_row(v, "trap_study_stuck"), v))
+      for v in ("explore_stuck", "swarm_alone")),
+    ("trap study: the search alone", "docs/results.md", search_alone),
+    ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
+    ("trap study: when the stuck detector fires", "docs/results.md", stuck_phases),
     *((f"trap study on the five tasks: {task}", "docs/results.md", functools.partial(lambda task, n: (
         f"| {task} ({n}) | " + " | ".join(versus_ppo("swarm_study_explore", task, "explore", f"return_at_{b}B")
                                         for b in ("0.25", "0.5", "1.0")) + " |"), task, n))
       for task, n in (("cartpole", 292), ("inverted_pendulum", 146), ("gymnax/Pendulum-v1", 100),
                       ("gymnax/Acrobot-v1", 200))),
+    ("trap study on the five tasks: Acrobot-v1's phase", "docs/results.md", lambda: (
+        f"phase alone takes {phase_steps('swarm_study_explore', 'gymnax/Acrobot-v1', 'explore')} real env steps "
+        "of B = 100,000")),
+    ("trap study on the five tasks: Pendulum-v1's phase", "docs/results.md", lambda: (
+        f"the phase takes {phase_steps('swarm_study_explore', 'gymnax/Pendulum-v1', 'explore')} of B = 1M")),
     ("README: the swarm escapes the trap", "README.md", lambda: "solves MountainCarContinuous-v0 on {} seeds and on {} "
      "fresh ones".format(*(f"{int(trap_study(st)['explore_40']['solved'].sum())} of 16"
                            for st in ("trap_study", "trap_study_confirm")))),
