@@ -11,6 +11,7 @@ is valid, which the CLI prints before exiting with status 2.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
@@ -33,6 +34,7 @@ ACCEPT_RULES = ("always", "verified")  # swarm.accept
 CRITIC_ADAM = ("persist", "reset")  # swarm.critic_adam
 REUSE = ("none", "ppo_batch")  # swarm.reuse
 STARTS = ("actor", "fresh")  # swarm.start
+SCALES = ("absolute", "layer")  # swarm.scale
 POPULATION_METHODS = ("ahpso", "pbt", "select", "random")  # population.method
 LOGGERS = ("none", "tensorboard")
 
@@ -145,6 +147,9 @@ class SwarmConfig(_OptimiserOptions):
     # fresh: new actors drawn by the network's initialiser, the output layer's weights x start_gain
     start: str = "actor"
     start_gain: float = 1.0  # fresh: 1 is the initialiser's own output gain (0.01, PPO's convention)
+    # the units of init_scale, v_max and sigma (not the paper's choice, which is absolute): absolute: parameter
+    # units, one number for every weight; layer: each layer's scale (hybrid.layer_units: its kernel's RMS)
+    scale: str = "absolute"
     max_phases: Optional[int] = None  # phases run in the first max_phases cycles only (null: every cycle)
     # after a phase adopts an actor other than PPO's, PPO's next actor_hold iterations move its critic only
     # (not the paper): the critic learns the adopted actor's values before PPO's steps move it
@@ -183,6 +188,9 @@ class SwarmConfig(_OptimiserOptions):
         _require(s.reuse in REUSE, f"swarm.reuse={s.reuse!r} is not a choice; valid: {', '.join(REUSE)}")
         _require(s.start in STARTS, f"swarm.start={s.start!r} is not a choice; valid: {', '.join(STARTS)}")
         _require(s.start_gain > 0, f"swarm.start_gain={s.start_gain} must be > 0")
+        _require(s.scale in SCALES, f"swarm.scale={s.scale!r} is not a choice; valid: {', '.join(SCALES)}")
+        _require(s.scale == "absolute" or (math.isinf(s.x_min) and math.isinf(s.x_max)),
+                 f"swarm.scale={s.scale} needs unbounded positions (swarm.x_min, swarm.x_max: parameter units)")
         _require(s.max_phases is None or s.max_phases >= 1,
                  f"swarm.max_phases={s.max_phases} must be >= 1 (or null: a phase every cycle)")
         _require(s.stuck_after is None or s.stuck_after >= 1,

@@ -4,7 +4,8 @@
     python experiments/bench_gpu.py --purejaxrl SNAPSHOT/purejaxrl --purejaxrl-python VENV/bin/python
     python experiments/bench_gpu.py --quick                 # tiny sizes: checks the script runs (any backend)
 
-Prints and writes `results/bench_gpu_<backend>.md`:
+Prints and writes `results/bench_gpu_<backend>.md` (`--quick`: `_quick.md`; `--out FILE`: there
+instead; CI runs `--quick --out` a temporary file on its CPU, so the script cannot rot unseen):
 
 1. PureJaxRL's work (`preset=purejaxrl_cartpole`, one seed), ours against PureJaxRL's own `ppo.py`
    (unchanged, from a snapshot, `purejaxrl_anchor.py`), at 4 envs and at 2,048 (the budget kept:
@@ -13,7 +14,7 @@ Prints and writes `results/bench_gpu_<backend>.md`:
 3. one swarm phase on the inverted pendulum (AHPSO-PPO's defaults), seconds;
 4. the backend-sensitive tests: `tests/test_kernels.py` (no CPU form traced for this backend, one
    policy everywhere, jvp) and the bit-identity tests (`test_training.py`'s run cut, the seed
-   invariance of `deterministic_batching`).
+   invariance of `deterministic_batching`); `--quick`: `tests/test_kernels.py` only.
 
 The timings are of this machine's default backend; the CPU figures beside them are in
 docs/performance.md.
@@ -42,6 +43,7 @@ def main() -> None:
     ap.add_argument("--purejaxrl", help="the purejaxrl/ folder of a PureJaxRL snapshot")
     ap.add_argument("--purejaxrl-python", default=sys.executable)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", type=Path, help="the Markdown file to write (default: results/bench_gpu_<backend>.md)")
     args = ap.parse_args()
     st = stamp()  # the code as it is when the run starts
     backend = jax.default_backend()
@@ -65,7 +67,9 @@ def main() -> None:
     without = bench_ppo.time_training(phase + ["swarm.iterations=0"])
     rows.append(("one inverted-pendulum swarm phase (the run minus the run without it): s",
                  f"{with_swarm['train_s'] - without['train_s']:.2f}", ""))
-    tests = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *TESTS],
+    # --quick: the kernels' tests only (the CI that runs it has just run the whole suite on this backend)
+    tests = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                            *(TESTS[:1] if args.quick else TESTS)],
                            cwd=HERE.parent, capture_output=True, text=True)
     rows.append(("backend-sensitive tests", tests.stdout.strip().splitlines()[-1], ""))
     device = jax.devices()[0]
@@ -73,7 +77,9 @@ def main() -> None:
              f"`python experiments/bench_gpu.py{' --quick' if args.quick else ''}`; jax {jax.__version__}, "
              f"{datetime.date.today().isoformat()}.", "", "| | ours | PureJaxRL's own |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
-    write_md(RESULTS / f"bench_gpu_{backend}{'_quick' if args.quick else ''}.md", "\n".join(lines), st)
+    write_md(args.out or RESULTS / f"bench_gpu_{backend}{'_quick' if args.quick else ''}.md", "\n".join(lines), st)
+    if "passed" not in rows[-1][1] or "failed" in rows[-1][1] or "error" in rows[-1][1]:
+        sys.exit(f"bench_gpu: the backend-sensitive tests did not pass: {rows[-1][1]}")
 
 
 if __name__ == "__main__":

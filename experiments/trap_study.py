@@ -29,10 +29,15 @@ published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env step
   too), for the rest of the run; PPO's iterations only play it (and train the critic). Is the
   search the whole answer? Only PPO's first iteration, before the phase, moves PPO's own actor
   (particle 0).
+- `explore_layer`: `explore_40` with the swarm's units each layer's scale (`swarm.scale=layer`), so
+  the velocity clamp of 0.05 is 5% of a layer's scale a step (absolute, it is ~50 of the output
+  layer's and ~0.3 of a hidden layer's); `explore_layer_1`: the same with one layer scale a step
+  (`swarm.v_max=1 swarm.sigma=1`).
 
 Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
-(10 episodes), the phase's real env steps. The table pairs each variant against `ppo` and
+(10 episodes), the phase's real env steps, the first phase's gbest return and its move (the
+adopted actor's root-mean-square distance from PPO's, in layer scales: `swarm_move`). The table pairs each variant against `ppo` and
 `explore` against `no_search` on the same seeds (`stats.paired_improvement` on solved; ties count
 half). Writes experiments/results/<out>/: `table.md`, `per_seed.csv`, `curves.csv.gz`, stamped.
 """
@@ -68,6 +73,8 @@ VARIANTS = {
     "explore_stuck": EXPLORE + ["swarm.iterations=40", "swarm.max_phases=null", "swarm.stuck_after=5",
                                 "swarm.stuck_margin=1", "swarm.skip_above=90"],
     "swarm_alone": EXPLORE + ["swarm.iterations=40", f"swarm.actor_hold={SWARM_ALONE_HOLD}"],
+    "explore_layer": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer"],
+    "explore_layer_1": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer", "swarm.v_max=1", "swarm.sigma=1"],
 }
 EVAL_EVERY = 50  # PPO iterations
 
@@ -75,22 +82,25 @@ EVAL_EVERY = 50  # PPO iterations
 def numbers(summary: dict, curves: dict, run_dir: Path, hybrid: bool) -> dict:
     """Per seed: solved within BUDGET real steps (0/1), the real env steps when the threshold first
     held (NaN if never within it), the final evaluation return, the best training return, the
-    phase's real env steps and the first phase's gbest return on its fitness episode (NaN without a phase)."""
+    phase's real env steps, the first phase's gbest return on its fitness episode and the adopted
+    actor's move in layer scales (NaN without a phase)."""
     filled = forward_fill(curves["return"])
     first = stats.first_sustained(filled, THRESHOLD[TASK], HOLD)
     seeds = filled.shape[1]
     at = np.array([curves["env_steps"][f + HOLD - 1, s] if f >= 0 else np.nan for s, f in enumerate(first)])
     solved = np.isfinite(at) & (at <= BUDGET)
-    phase_steps, gbest = np.zeros(seeds), np.full(seeds, np.nan)
+    phase_steps, gbest, move = np.zeros(seeds), np.full(seeds, np.nan), np.full(seeds, np.nan)
     if hybrid:
-        steps, best = read_columns(run_dir, "env_steps_swarm", "swarm_best_return")  # steps: cumulative
-        ran = np.isfinite(best)  # the cycles whose phase ran: gbest's return of the first one
+        steps, best, moved = read_columns(run_dir, "env_steps_swarm", "swarm_best_return", "swarm_move")  # steps: cumulative
+        ran = np.isfinite(best)  # the cycles whose phase ran: gbest's return and move of the first one
         phase_steps = steps[-1]
-        gbest = np.where(ran.any(axis=0), best[ran.argmax(axis=0), np.arange(seeds)], np.nan)
+        first_phase = ran.argmax(axis=0), np.arange(seeds)
+        gbest = np.where(ran.any(axis=0), best[first_phase], np.nan)
+        move = np.where(ran.any(axis=0), moved[first_phase], np.nan)
     return {"solved": solved.astype(float), "env_steps_to_solve": np.where(solved, at, np.nan),
             "final_eval_return": np.array(summary["final_return"], float),
             "best_training_return": np.nanmax(curves["return"], axis=0),
-            "phase_env_steps": phase_steps, "phase_gbest_return": gbest}
+            "phase_env_steps": phase_steps, "phase_gbest_return": gbest, "phase_gbest_move": move}
 
 
 def paired(a, b) -> str:
@@ -137,8 +147,9 @@ def main() -> None:
              "phase's counted). P: paired over the seeds, the share where the row solves and the other does "
              "not (ties half), 95% bootstrap CI; **+** / **-**: the CI above / below 0.5.", "",
              "| variant | overrides | solved | P(solved, vs ppo) | real env steps to solve | final evaluation "
-             "return | the phase's real env steps | phase found the flag (gbest >= 90) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "return | the phase's real env steps | phase found the flag (gbest >= 90) | the first adopted actor's "
+             "move (layer scales) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, num in per_seed.items():
         vs = paired(num["solved"], per_seed["ppo"]["solved"]) if "ppo" in per_seed and name != "ppo" else ""
         to_solve = num["env_steps_to_solve"][np.isfinite(num["env_steps_to_solve"])]
@@ -147,7 +158,8 @@ def main() -> None:
                      + (f"{fmt(stats.iqm_ci(to_solve), 0)} ({len(to_solve)} seeds)" if len(to_solve) else "n/a")
                      + f" | {fmt(stats.iqm_ci(num['final_eval_return']), 1)} | "
                      + (f"{fmt(stats.iqm_ci(num['phase_env_steps']), 0)} | "
-                        f"{int((num['phase_gbest_return'] >= THRESHOLD[TASK]).sum())}/{seeds} |" if hybrid else "| |"))
+                        f"{int((num['phase_gbest_return'] >= THRESHOLD[TASK]).sum())}/{seeds} | "
+                        f"{fmt(stats.iqm_ci(num['phase_gbest_move']), 2)} |" if hybrid else "| | |"))
     explorers = [n for n in per_seed if n.startswith("explore")]
     if explorers and "no_search" in per_seed:
         lines += ["", "Search against the no-search control (the best start draw adopted, no swarm move), P(the "

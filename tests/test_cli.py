@@ -103,6 +103,8 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     (["swarm.max_phases=0"], "swarm.max_phases=0 must be >= 1"),
     (["swarm.actor_hold=-1"], "swarm.actor_hold=-1 must be >= 0"),
     (["swarm.stuck_after=0"], "swarm.stuck_after=0 must be >= 1"),
+    (["swarm.scale=per_layer"], "swarm.scale='per_layer' is not a choice; valid: absolute, layer"),
+    (["swarm.scale=layer", "swarm.x_max=1"], "swarm.scale=layer needs unbounded positions"),
     (["swarm.stuck_after=5", "swarm.stuck_margin=-1"], "swarm.stuck_margin=-1.0 must be >= 0"),
     (["swarm.stuck_margin=1"], "swarm.stuck_margin=1.0 needs swarm.stuck_after"),
     (["swarm.actor_hold=3", "swarm.reuse=ppo_batch"], "swarm.actor_hold=3 needs swarm.reuse=none"),

@@ -125,6 +125,42 @@ def test_a_fresh_start_is_the_initialisers_draws_with_the_output_gain():
     assert not np.array_equal(start[1], start[2])
 
 
+def test_a_layer_scaled_swarm_moves_each_layer_within_its_own_scale():
+    """`swarm.scale=layer`: a layer's unit is its kernel's root-mean-square as a power of two (its
+    bias shares it); the swarm starts and moves in those units, so no weight moves more than the
+    phase's moves allow (T velocities and T mutation jumps, each clamped to v_max) times its layer's
+    unit, where the absolute swarm moves the output layer's weights by many of theirs. Particle 0 is
+    the PPO actor bit for bit (the same start return), and `swarm_move` is the adopted actor's
+    root-mean-square distance from it in layer units, in both."""
+    key = jax.random.PRNGKey(3)
+    moved, start_return = {}, {}
+    for scale in ("absolute", "layer"):
+        cfg, env, init, phase = make_phase([f"swarm.scale={scale}", "swarm.critic_update=false"])
+        state = init(jax.random.PRNGKey(0))
+        swarmed, _ = hybrid.split_fixed(state.ppo.params["actor"])
+        x0 = ravel_pytree(swarmed)[0]
+        units = hybrid.layer_units(swarmed)
+        for name, layer in swarmed["params"].items():
+            rms = np.sqrt(np.mean(np.asarray(layer["kernel"], np.float64) ** 2))
+            unit = ravel_pytree({"params": {n: jax.tree.map(jnp.ones_like, m) if n == name else
+                                            jax.tree.map(jnp.zeros_like, m) for n, m in swarmed["params"].items()}})[0]
+            assert set(np.asarray(units)[np.asarray(unit) == 1]) == {2.0 ** np.round(np.log2(rms))}, name
+        result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, key, LR)
+        to_units = units if scale == "layer" else 1.0  # the swarm's positions are weights / to_units
+        k_init = jax.random.split(jax.random.split(jax.random.split(key, 3)[0])[0])[0]
+        start = x0 / to_units + cfg.swarm.init_scale * jax.random.normal(k_init, (cfg.swarm.num_particles, x0.size))
+        start = start.at[0].set(x0 / to_units)
+        np.testing.assert_array_equal(start[0] * to_units, x0)
+        moved[scale] = np.abs(np.asarray(result.swarm.positions - start) * to_units / units)  # in layer units
+        start_return[scale] = float(result.metrics["swarm_start_return"])
+        gbest_move = (result.swarm.gbest * to_units - x0) / units
+        np.testing.assert_allclose(float(result.metrics["swarm_move"]), np.sqrt(np.mean(gbest_move ** 2)), rtol=1e-5)
+    bound = 2 * cfg.swarm.iterations * cfg.swarm.v_max
+    assert moved["layer"].max() <= bound * (1 + 1e-5)
+    assert moved["absolute"].max() > 10 * bound
+    assert start_return["layer"] == start_return["absolute"]
+
+
 def fixed_length_returns(env, actor, params, key, num_episodes, deterministic):
     """The evaluation as it was before early stopping: one masked scan of max_episode_steps.
     Returns each episode's return, length, whether it ended by termination, and the observation

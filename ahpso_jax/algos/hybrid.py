@@ -69,7 +69,8 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   values the found behaviour before PPO's steps move it; `swarm.stuck_after=K` runs a cycle's
   phase only once PPO's training return has not risen by more than `swarm.stuck_margin` above its
   best in K returns in a row (`stuck_count`; the returns of iterations under `actor_hold` are not
-  counted). docs/ahpso.md and docs/results.md ("The
+  counted); `swarm.scale=layer` makes `init_scale`, `v_max` and `sigma` fractions of each layer's
+  own scale (`layer_units`). docs/ahpso.md and docs/results.md ("The
   swarm escapes the trap") say what they found.
 - Adam's moments of PPO's optimiser are kept: gbest sits within a few swarm
   steps of the PPO actor (velocities and the mutation's jumps clipped to
@@ -104,7 +105,7 @@ from ahpso_jax.tracing import cond_rows, trace_once
 
 # per phase, NaN on iterations without one
 PHASE_METRICS = ("swarm_start_return", "swarm_best_return", "swarm_gain", "swarm_mutations", "swarm_accepted",
-                 "swarm_verified_gain", "swarm_value_loss", "swarm_value_loss_after")
+                 "swarm_verified_gain", "swarm_value_loss", "swarm_value_loss_after", "swarm_move")
 # per phase, 0 on iterations without one
 STEP_METRICS = ("env_steps_swarm_phase", "env_steps_swarm_simulated_phase")
 SWARM_KEY_SALT = 0x5A4B  # the swarm's stream: fold_in(seed key, salt); PPO's own split is unchanged
@@ -158,6 +159,21 @@ def split_fixed(actor_params) -> tuple[Any, dict]:
 
 def join_fixed(swarmed, fixed: dict):
     return {"params": {**swarmed["params"], **fixed}}
+
+
+def layer_units(swarmed):
+    """Each swarmed weight's layer scale, flattened as `ravel_pytree(swarmed)` (`swarm.scale=layer`,
+    not the paper): the root-mean-square of the layer's kernel (its bias shares it; a module with no
+    kernel, its own leaves'), rounded to a power of two, so that positions divided by it and
+    multiplied back are the same floats exactly (particle 0 stays the PPO actor bit for bit)."""
+
+    def unit(module):
+        leaves = [module["kernel"]] if "kernel" in module else jax.tree.leaves(module)
+        rms = jnp.sqrt(sum((w.astype(jnp.float32) ** 2).sum() for w in leaves) / sum(w.size for w in leaves))
+        power = jnp.exp2(jnp.round(jnp.log2(jnp.maximum(rms, jnp.finfo(jnp.float32).tiny))))
+        return jax.tree.map(lambda w: jnp.full(w.shape, power, w.dtype), module)
+
+    return ravel_pytree({"params": {name: unit(m) for name, m in swarmed["params"].items()}})[0]
 
 
 def make_critic_update(critic, ppo_cfg):
@@ -322,6 +338,11 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         if s.start == "fresh":  # the fresh actors' key: a fold of the search's, which stays as it is
             start = fresh_start(actor, env.obs_size, x0, jax.random.fold_in(k_search, 1), s.num_particles,
                                 s.start_gain)
+        units = layer_units(swarmed)
+        if s.scale == "layer":  # the swarm moves in units of each layer's scale: init_scale, v_max, sigma too
+            unravel_weights, x0 = unravel, x0 / units
+            unravel = lambda z: unravel_weights(units * z)  # noqa: E731
+            start = None if start is None else start / units
         # Algorithm 1: "for t <- 1 to T do ... end"
         final, history = search(evaluate_fitness, x0, unravel, fixed, k_search, swarm_cfg, s.episodes, stop_or_idle,
                                 start)
@@ -357,6 +378,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             "swarm_verified_gain": verified_gain,
             "swarm_value_loss": loss_before,
             "swarm_value_loss_after": loss_after,
+            # how far the adopted actor is from PPO's, root-mean-square, in units of each layer's scale
+            "swarm_move": jnp.sqrt(jnp.mean(((x_new - x0) if s.scale == "layer" else (x_new - x0) / units) ** 2)),
             "env_steps_swarm_phase": real,
             "env_steps_swarm_simulated_phase": simulated,
         }

@@ -21,7 +21,7 @@ TAGS = {
     "critic_loss": "loss/critic", "actor_loss": "loss/actor", "q_mean": "train/q_mean",
     "swarm_gain": "swarm/gain", "swarm_start_return": "swarm/start_return", "swarm_best_return": "swarm/best_return",
     "swarm_mutations": "swarm/mutations", "swarm_accepted": "swarm/accepted",
-    "swarm_verified_gain": "swarm/verified_gain",
+    "swarm_verified_gain": "swarm/verified_gain", "swarm_move": "swarm/move",
 }
 
 
