@@ -1,6 +1,6 @@
 """Does the swarm escape a trap that holds PPO? MountainCarContinuous-v0, 16 paired seeds.
 
-    cd experiments && python trap_study.py                 # every variant, 16 seeds, ~20 min on 2 cores
+    cd experiments && python trap_study.py                 # every variant, 16 seeds, ~30 min on 2 cores
     python trap_study.py --variants ppo,explore --seeds 4
     python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
 

@@ -232,6 +232,16 @@ def search_alone() -> str:
             f"P(solved) =\n  {paired(x['explore_40']['solved'], a['solved'])}")
 
 
+def layer_scale_move() -> str:
+    """trap_study_layer: its ppo and explore_40 are the study's per seed, and the first adopted actor's move."""
+    x, before = trap_study("trap_study_layer"), trap_study()
+    for v in ("ppo", "explore_40"):
+        for k in before[v]:
+            np.testing.assert_array_equal(x[v][k], before[v][k], err_msg=f"{v} {k}")
+    return "explore_40's first adopted actor lies\n  {:.2f} [{:.2f}, {:.2f}] layer scales".format(
+        *stats.iqm_ci(x["explore_40"]["phase_gbest_move"]))
+
+
 def stuck_costs() -> str:
     s = trap_study("trap_study_stuck")["explore_stuck"]
     steps, final = s["phase_env_steps"] / 1e6, s["final_eval_return"]
@@ -463,6 +473,10 @@ CLAIMS = [
     *((f"trap study, stuck and alone: {v}", "docs/results.md",
        functools.partial(lambda v: f"| {v} | " + trap_study_row(v, "trap_study_stuck"), v))
       for v in ("explore_stuck", "swarm_alone")),
+    *((f"trap study, per-layer scales: {v}", "docs/results.md",
+       functools.partial(lambda v: f"| {v} | " + trap_study_row(v, "trap_study_layer"), v))
+      for v in ("explore_layer", "explore_layer_1")),
+    ("trap study: how far the found actor is", "docs/results.md", layer_scale_move),
     ("trap study: the search alone", "docs/results.md", search_alone),
     ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
     ("trap study: when the stuck detector fires", "docs/results.md", stuck_phases),
