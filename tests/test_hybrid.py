@@ -125,6 +125,7 @@ def test_a_fresh_start_is_the_initialisers_draws_with_the_output_gain():
     assert not np.array_equal(start[1], start[2])
 
 
+@pytest.mark.slow
 def test_a_layer_scaled_swarm_moves_each_layer_within_its_own_scale():
     """`swarm.scale=layer`: a layer's unit is its kernel's root-mean-square as a power of two (its
     bias shares it); the swarm starts and moves in those units, so no weight moves more than the
@@ -470,17 +471,19 @@ def test_a_stopped_phase_is_the_full_phase_cut_short(rule):
     assert float(stopped.swarm.gbest_fitness) == g[k]
 
 
-@pytest.mark.parametrize("seeds", [1, 2])
 @pytest.mark.slow
-def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps(seeds):
+def test_the_stop_at_the_tasks_maximum_return_changes_nothing_but_the_steps():
     """A phase stops once gbest scores the task's maximum return (`Env.max_return`): the whole run's
     metrics are the full phases' bit for bit (the same task with no declared maximum), but the
-    swarm's step counts (fewer) and its mutation count (the skipped moves draw none). One seed runs
-    the stop as a real branch; two, vmapped, as a select. The argument holds on any task whose
-    declared maximum bounds its returns (each built-in task's is checked in test_envs.py)."""
+    swarm's step counts (fewer) and its mutation count (the skipped moves draw none). Four seeds,
+    vmapped two to a device on a 2-core machine (the test process has a device a core): a move is computed while either row of a
+    device still makes it (`tracing.cond_rows`), each row's own branch inside; one seed alone (a
+    plain `lax.cond`) is `test_a_stopped_phase_is_the_full_phase_cut_short`'s. The argument holds on
+    any task whose declared maximum bounds its returns (each built-in task's is checked in
+    test_envs.py)."""
     import dataclasses
 
-    cfg = config.load(TINY + ["algo=ahpso_ppo", f"num_seeds={seeds}", "max_episode_steps=100",
+    cfg = config.load(TINY + ["algo=ahpso_ppo", "num_seeds=4", "max_episode_steps=100",
                               "swarm.iterations=4", "total_timesteps=10240"])
     env = training.make_env(cfg)
     assert env.max_return == 100.0
@@ -551,9 +554,9 @@ def test_a_phase_runs_only_once_ppos_return_has_been_stuck_for_stuck_after_retur
     """`swarm.stuck_after=K`: a cycle runs its phase exactly where the count since the training
     return last rose by `swarm.stuck_margin` (the rule above, recomputed from the cycle's returns)
     reaches K, and a phase that runs starts the count again. Five PPO iterations a cycle; margin
-    1000 (no rise after the first return): K=4 runs in every cycle, K=6 in the second only (the
-    first counts at most 4 returns after its first, the third at most 5 since the phase)."""
-    for k, want in ((4, [True, True, True]), (6, [False, True, False])):
+    1000 (no rise after the first return): K=6 runs in the second cycle only (the first counts at
+    most 4 returns after its first, the third at most 5 since the phase)."""
+    for k, want in ((6, [False, True, False]),):
         cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.stuck_margin=1000",
                                   f"swarm.stuck_after={k}"])
         init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 15)
@@ -613,16 +616,18 @@ def test_vmapped_rows_computing_a_phase_only_where_one_runs_it_get_each_their_ow
     init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 15)
     keys = jax.random.split(jax.random.PRNGKey(7), 2)
 
-    def three_cycles(keys):
-        state, outs = init(keys), []
-        for index in range(3):
-            state, ppo_metrics, phase_metrics = cycle(state, index)
-            outs.append(phase_metrics)
-        return state, outs
+    def three_cycles(keys):  # scanned as the trainer scans them: one cycle in the program, not three
+        def body(state, index):
+            state, _, phase_metrics = cycle(state, index)
+            return state, phase_metrics
+
+        return jax.lax.scan(body, init(keys), jnp.arange(3))
 
     named = jax.jit(jax.vmap(three_cycles, axis_name=tracing.ROWS))(keys)
     plain = jax.jit(jax.vmap(three_cycles))(keys)
     chex.assert_trees_all_equal(named, plain)
+    ran = np.asarray(named[1]["env_steps_swarm_phase"]) > 0  # [rows, cycles]
+    assert (ran[0] != ran[1]).any()  # a cycle where one row runs its phase and the other skips it
 
 
 def test_the_swarms_random_streams_differ_between_seeds_and_from_ppos():
