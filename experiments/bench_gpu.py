@@ -54,7 +54,8 @@ def main() -> None:
                                        + (["ppo.num_envs=4"] if args.quick and envs > 4 else []))
         theirs = (bench_ppo.purejaxrl_anchor(args.purejaxrl, args.purejaxrl_python, 1, num_envs=envs)
                   if args.purejaxrl else None)
-        rows.append((f"PureJaxRL's work, {envs} envs, 1 seed: train s", f"{ours['train_s']:.2f}",
+        played = f"{envs} (--quick: 4)" if args.quick and envs > 4 else f"{envs}"
+        rows.append((f"PureJaxRL's work, {played} envs, 1 seed: train s", f"{ours['train_s']:.2f}",
                      f"{theirs['train_s']:.2f}" if theirs else "not run (--purejaxrl)"))
     seeds = 4 if args.quick else 64
     for algo in ("ppo", "ahpso_ppo"):
