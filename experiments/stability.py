@@ -21,13 +21,20 @@ for the hybrids so a seed reruns alone to the same run):
 - `ahpso_ppo:stochastic_verified`: the sampling policy's fitness, and gbest adopted only if its
   sampling policy beats the PPO actor's on 10 fresh episodes (no gbest chosen on lucky draws);
 - `ahpso_ppo:stochastic_episodes4`: the sampling policy's fitness over 4 episodes;
-- `ahpso_ppo:skip_above450`: no phase in a cycle whose PPO training return is at or above 450.
+- `ahpso_ppo:skip_above450`: no phase in a cycle whose PPO training return is at or above 450;
+- `ahpso_ppo:hold2`, `ahpso_ppo:hold5`: after a phase adopts an actor other than PPO's, PPO's next
+  2 (5: the whole next cycle) iterations move the critic only (`swarm.actor_hold`), so PPO's first
+  steps on the adopted actor follow a critic that has learned its values from PPO's own rollouts;
+- `ahpso_ppo:stochastic_verified_hold2`: the second round's best rule with that hold.
 
-The last three are candidate fixes for the hybrid's falls after solving, each a rule Algorithm 1
+The rules after `verified` are candidate fixes for the hybrid's falls after solving, each a rule
+Algorithm 1
 leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
 `ahpso_ppo:episodes4,ahpso_ppo:critic_episodes16 --out results/stability_candidates`); the second
 round follows the first's lead, the sampling policy (`--runs ppo,ahpso_ppo:stochastic_verified,`
-`ahpso_ppo:stochastic_episodes4,ahpso_ppo:skip_above450 --out results/stability_candidates2`).
+`ahpso_ppo:stochastic_episodes4,ahpso_ppo:skip_above450 --out results/stability_candidates2`); the
+third gives the critic time with the adopted actor first (`--runs ppo,ahpso_ppo:hold2,ahpso_ppo:hold5,`
+`ahpso_ppo:stochastic_verified_hold2 --out results/stability_candidates3`).
 
 For each seed it reports, over the PPO iterations after the seed's *own* first solve (its first
 training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
@@ -73,6 +80,10 @@ RUNS = {
     "ahpso_ppo:stochastic_verified": HYBRID + ["swarm.deterministic=false", "swarm.accept=verified"],
     "ahpso_ppo:stochastic_episodes4": HYBRID + ["swarm.deterministic=false", "swarm.episodes=4"],
     "ahpso_ppo:skip_above450": HYBRID + ["swarm.skip_above=450"],
+    "ahpso_ppo:hold2": HYBRID + ["swarm.actor_hold=2"],
+    "ahpso_ppo:hold5": HYBRID + ["swarm.actor_hold=5"],
+    "ahpso_ppo:stochastic_verified_hold2": HYBRID + ["swarm.deterministic=false", "swarm.accept=verified",
+                                                     "swarm.actor_hold=2"],
 }
 QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2"]
