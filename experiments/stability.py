@@ -28,8 +28,7 @@ for the hybrids so a seed reruns alone to the same run):
 - `ahpso_ppo:stochastic_verified_hold2`: the second round's best rule with that hold.
 
 The rules after `verified` are candidate fixes for the hybrid's falls after solving, each a rule
-Algorithm 1
-leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
+Algorithm 1 leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
 `ahpso_ppo:episodes4,ahpso_ppo:critic_episodes16 --out results/stability_candidates`); the second
 round follows the first's lead, the sampling policy (`--runs ppo,ahpso_ppo:stochastic_verified,`
 `ahpso_ppo:stochastic_episodes4,ahpso_ppo:skip_above450 --out results/stability_candidates2`); the

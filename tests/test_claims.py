@@ -126,6 +126,15 @@ def stability_row(run: str, study: str = ".") -> str:
             f"{np.nanmin(x['lowest']):.0f} | {versus} |")
 
 
+# the candidate fixes of each round (experiments/results/<study>), the rows of results.md's tables
+STABILITY_CANDIDATES = {
+    "stability_candidates": ("ahpso_ppo:stochastic", "ahpso_ppo:episodes4", "ahpso_ppo:critic_episodes16"),
+    "stability_candidates2": ("ahpso_ppo:stochastic_verified", "ahpso_ppo:stochastic_episodes4",
+                              "ahpso_ppo:skip_above450"),
+    "stability_candidates3": ("ahpso_ppo:hold2", "ahpso_ppo:hold5", "ahpso_ppo:stochastic_verified_hold2"),
+}
+
+
 def late_falls(start: int = 60) -> str:
     """From PPO iteration `start` on: seeds below 450, the hybrid's and PPO's, and P(the hybrid's share is lower)."""
     c = stability_curves()
@@ -445,12 +454,12 @@ CLAIMS = [
     ("stability: no critic", "docs/results.md", lambda: "| ahpso_ppo:no_critic | " + stability_row("ahpso_ppo:no_critic")),
     ("stability: verified", "docs/results.md", lambda: "| ahpso_ppo:verified | " + stability_row("ahpso_ppo:verified")),
     ("stability: the falls are early", "docs/results.md", first_solves),
-    *((f"stability: candidate {run}", "docs/results.md",
-       functools.partial(lambda run: f"| {run} | " + stability_row(run, "stability_candidates"), run))
-      for run in ("ahpso_ppo:stochastic", "ahpso_ppo:episodes4", "ahpso_ppo:critic_episodes16")),
-    *((f"stability: second-round candidate {run}", "docs/results.md",
-       functools.partial(lambda run: f"| {run} | " + stability_row(run, "stability_candidates2"), run))
-      for run in ("ahpso_ppo:stochastic_verified", "ahpso_ppo:stochastic_episodes4", "ahpso_ppo:skip_above450")),
+    *((f"stability: {study}'s {run}", "docs/results.md",
+       functools.partial(lambda run, study: f"| {run} | " + stability_row(run, study), run, study))
+      for study, runs in STABILITY_CANDIDATES.items() for run in runs),
+    ("stability: at best 10 of 16 still fall", "docs/results.md", lambda: "at best {} of 16 seeds still fall, against "
+     "PPO's {}".format(min(int(fell(run, study).split()[0]) for study, runs in STABILITY_CANDIDATES.items()
+                           for run in runs), fell("ppo").split()[0])),
     ("stability: from iteration 60 on", "docs/results.md", late_falls),
     ("stability: the greedy policy holds", "docs/results.md", greedy_holds),
     ("trap: Rejax's setting", "docs/results.md", lambda: "MountainCarContinuous-v0 | " + trap_row("mcc_rejax")),
@@ -527,7 +536,8 @@ CLAIMS = [
 def test_the_candidate_study_reran_ppo_and_the_hybrid_to_the_same_numbers():
     """The candidates' studies (later commits, the same seeds and configs) give PPO's (and the
     first round the shipped hybrid's) per-seed numbers of the main stability study, bit for bit."""
-    for study, runs in (("stability_candidates", ("ppo", "ahpso_ppo")), ("stability_candidates2", ("ppo",))):
+    for study, runs in (("stability_candidates", ("ppo", "ahpso_ppo")), ("stability_candidates2", ("ppo",)),
+                        ("stability_candidates3", ("ppo",))):
         for run in runs:
             for key, value in stability()[run].items():
                 np.testing.assert_array_equal(stability(study)[run][key], value, err_msg=f"{study} {run} {key}")
