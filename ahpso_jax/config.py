@@ -351,6 +351,8 @@ class Config:
     preset: Optional[str] = None  # configs/presets/<preset>.yaml, applied over the env's defaults
     env: str = "cartpole"
     env_backend: str = "mjx"  # env=brax/<name>: Brax's physics pipeline (mjx | generalized | positional | spring)
+    # env=gymnax/<id>: keyword arguments of gymnax.make(id, ...), e.g. env_kwargs.size=20 (DeepSea-bsuite)
+    env_kwargs: Dict[str, Any] = field(default_factory=dict)
     algo: str = "ahpso_ppo"
     seed: int = 0
     num_seeds: int = 1
@@ -430,6 +432,11 @@ def _check_keys(keys: list[str]) -> None:
         if dotted.startswith("sweep."):
             _check_keys([dotted[len("sweep."):]])  # the swept key must exist; validate() says if it can be swept
             continue
+        if dotted == "env_kwargs" or dotted.startswith("env_kwargs."):
+            if dotted.count(".") != 1:
+                raise ConfigError(f"bad key {dotted!r}: the env's keyword arguments are env_kwargs.<name>=<value>, "
+                                  "e.g. env_kwargs.size=20")
+            continue  # the env's own keyword arguments: gymnax.make checks them (envs.make)
         node, path = schema, []
         for part in dotted.split("."):
             if not isinstance(node, dict) or part not in node:
@@ -486,6 +493,8 @@ def _group_class(name: str):
 def _check_run(cfg) -> None:
     """The top-level keys."""
     envs.check_name(cfg.env, cfg.env_backend)
+    if cfg.env_kwargs:  # the env's own keywords: building it names a bad one
+        envs.make(cfg.env, backend=cfg.env_backend, env_kwargs=OmegaConf.to_container(cfg.env_kwargs))
     registry.get(cfg.algo)
     _require(cfg.num_seeds >= 1, f"num_seeds={cfg.num_seeds} must be >= 1")
     _require(cfg.seed >= 0, f"seed={cfg.seed} must be >= 0")

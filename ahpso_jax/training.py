@@ -32,6 +32,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from omegaconf import DictConfig, OmegaConf
 
 from ahpso_jax import envs
 from ahpso_jax import sweep as sweep_lib
@@ -122,7 +123,14 @@ def make_policy_actor(env, cfg):
 
 def make_env(cfg, **env_options) -> envs.Env:
     """The run's environment (`env_options`: `envs.make`'s perturbations, for evaluation)."""
-    return envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps, backend=cfg.env_backend, **env_options)
+    return envs.make(cfg.env, max_episode_steps=cfg.max_episode_steps, backend=cfg.env_backend,
+                     env_kwargs=env_kwargs(cfg), **env_options)
+
+
+def env_kwargs(cfg) -> dict:
+    """The run's `env_kwargs` as a plain dict (a config saved before the key existed: none)."""
+    kwargs = cfg.get("env_kwargs") or {}
+    return dict(OmegaConf.to_container(kwargs) if isinstance(kwargs, DictConfig) else kwargs)
 
 
 def map_seeds(f: Callable, xs):

@@ -109,6 +109,11 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     (["swarm.stuck_margin=1"], "swarm.stuck_margin=1.0 needs swarm.stuck_after"),
     (["swarm.actor_hold=3", "swarm.reuse=ppo_batch"], "swarm.actor_hold=3 needs swarm.reuse=none"),
     (["ppo.normalize_obs_preserve=true"], "ppo.normalize_obs_preserve=true needs ppo.normalize_obs=true"),
+    (["env_kwargs.size=20"], "env_kwargs={'size': 20}: only gymnax/<id> envs take keyword arguments; env='cartpole'"),
+    (["env=gymnax/DeepSea-bsuite", "env_kwargs.sise=20"],
+     "env_kwargs={'sise': 20}: gymnax.make('DeepSea-bsuite', ...) refused them (DeepSea.__init__() got an "
+     "unexpected keyword argument 'sise'); its keywords: size, action_mapping_key"),
+    (["env_kwargs.a.b=1"], "bad key 'env_kwargs.a.b': the env's keyword arguments are env_kwargs.<name>=<value>"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, monkeypatch, capsys, args, message):
     """In-process (`train.main`, which the process's exit status is: `sys.exit(main())`), refused

@@ -237,6 +237,18 @@ def test_bad_perturbation_names_the_key(kw, match):
 
 # ---- gymnax/<id>, a user's own gymnax Environment, and register ----
 
+def test_env_kwargs_reach_gymnax_make_from_the_command_line():
+    """`env_kwargs.size=12` builds gymnax's DeepSea of size 12 (its time limit is the size, its
+    observation the size x size grid); the default stays gymnax's size 8."""
+    from ahpso_jax import config, training
+
+    default = training.make_env(config.load(["env=gymnax/DeepSea-bsuite"]))
+    big = training.make_env(config.load(["env=gymnax/DeepSea-bsuite", "env_kwargs.size=12"]))
+    assert (default.max_episode_steps, default.obs_size) == (8, 64)
+    assert (big.max_episode_steps, big.obs_size) == (12, 144)
+    assert envs.make("gymnax/DeepSea-bsuite", env_kwargs={"size": 12}).obs_size == 144
+
+
 @pytest.mark.parametrize("env_id", ["Acrobot-v1", "Pendulum-v1"])
 def test_gymnax_adapter_follows_gymnax_transition_and_owns_the_time_limit(env_id):
     """The same start state as gymnax's reset_env with the reset key, the same transitions as its

@@ -76,7 +76,7 @@ def as_env(env) -> Env:
 
 def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float = 1.0,
          pole_length_scale: float = 1.0, obs_noise: float = 0.0, action_noise: float = 0.0,
-         backend: str = "mjx") -> Env:
+         backend: str = "mjx", env_kwargs: dict | None = None) -> Env:
     """Build an environment. The defaults are the task as trained on; the rest perturb it
     (robustness evaluation, experiments/reproduce.py):
 
@@ -85,7 +85,9 @@ def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float
       times this factor; the pole is a uniform rod, so its centre of mass moves with its length
       and its inertia scales as mass x length^2. The cart, forces and termination tests stay;
     - `obs_noise`, `action_noise`: sensor and actuator noise (`core.with_noise`);
-    - `backend`: Brax's physics pipeline for `brax/<name>` (`brax_env.BACKENDS`).
+    - `backend`: Brax's physics pipeline for `brax/<name>` (`brax_env.BACKENDS`);
+    - `env_kwargs` (`gymnax/<id>` only): keyword arguments of `gymnax.make(id, ...)`, e.g.
+      `{"size": 20}` for DeepSea-bsuite.
     """
     check_name(name, backend)
     for key, value in (("pole_mass_scale", pole_mass_scale), ("pole_length_scale", pole_length_scale)):
@@ -98,11 +100,14 @@ def make(name: str, max_episode_steps: int | None = None, pole_mass_scale: float
         raise ValueError(f"max_episode_steps={max_episode_steps!r}: must be >= 1")
     if name not in BUILTIN and (pole_mass_scale, pole_length_scale) != (1.0, 1.0):
         raise ValueError(f"env={name!r} has no pole to scale (pole_mass_scale, pole_length_scale: built-in tasks only)")
+    if env_kwargs and not name.startswith(gymnax_env.PREFIX):
+        raise ConfigError(f"env_kwargs={dict(env_kwargs)!r}: only gymnax/<id> envs take keyword arguments; "
+                         f"env={name!r} does not")
     if name in BUILTIN:
         kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
         env = BUILTIN[name](pole_mass_scale=pole_mass_scale, pole_length_scale=pole_length_scale, **kwargs)
     elif name.startswith(gymnax_env.PREFIX):
-        env = gymnax_env.make_gymnax(name[len(gymnax_env.PREFIX):], max_episode_steps)
+        env = gymnax_env.make_gymnax(name[len(gymnax_env.PREFIX):], max_episode_steps, env_kwargs)
     elif name.startswith(brax_env.PREFIX):
         env = brax_env.make_brax(name, backend, max_episode_steps)
     else:

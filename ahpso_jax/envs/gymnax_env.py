@@ -54,18 +54,39 @@ def check_id(env_id: str) -> None:
                           + ", ".join(PREFIX + e for e in registered()))
 
 
-def make_gymnax(env_id: str, max_episode_steps: int | None = None) -> Env:
-    """`gymnax.make(env_id)` through `from_gymnax`."""
+def make_gymnax(env_id: str, max_episode_steps: int | None = None, env_kwargs: dict | None = None) -> Env:
+    """`gymnax.make(env_id, **env_kwargs)` through `from_gymnax` (`env_kwargs`: the env class's own
+    arguments, e.g. DeepSea-bsuite's `size`)."""
     import gymnax
 
     name = PREFIX + env_id
     check_id(env_id)
+    env_kwargs = dict(env_kwargs or {})
     try:
-        gym_env, params = gymnax.make(env_id)
+        gym_env, params = gymnax.make(env_id, **env_kwargs)
+    except TypeError as err:  # a keyword the env class does not take
+        if not env_kwargs:
+            raise
+        raise ConfigError(f"env_kwargs={env_kwargs!r}: gymnax.make({env_id!r}, ...) refused them "
+                          f"({str(err).strip().splitlines()[0]}); its keywords: {_keywords(env_id)}") from None
     except Exception as err:  # an env that needs what is not here
         raise ConfigError(f"env={name!r} cannot be made here: {type(err).__name__}: "
                           f"{str(err).strip().splitlines()[0] if str(err).strip() else ''}") from None
     return from_gymnax(gym_env, params, name=name, max_episode_steps=max_episode_steps)
+
+
+def _keywords(env_id: str) -> str:
+    """The keyword arguments of gymnax's class for `env_id`, for an error message."""
+    import inspect
+
+    import gymnax
+
+    try:
+        env_class = type(gymnax.make(env_id)[0])
+    except Exception:
+        return "unknown"
+    names = [p for p in inspect.signature(env_class.__init__).parameters if p != "self"]
+    return ", ".join(names) if names else "none"
 
 
 def _bound(x, shape) -> float | np.ndarray:
