@@ -14,6 +14,11 @@ it cannot set is named in `SETTINGS` and in the table:
 - `mcc_gymnax_blines`: gymnax-blines' `agents/MountainCarContinuous-v0/ppo.yaml` (commit c765177):
   32 envs x 16 steps, 4 epochs of 4 minibatches, lr 5e-4 constant, gamma 0.99, GAE 0.95, clip
   0.2, entropy 0.01, value 0.5, global-norm clip 1.0, 2 x 64 relu towers, 1M steps;
+- `deepsea<N>_gymnax_blines` (N = 8, 10, 12): gymnax DeepSea-bsuite of size N
+  (`env_kwargs.size=N`) at gymnax-blines' `agents/DeepSea-bsuite/ppo.yaml` (commit 552c42e): 8 envs
+  x 32 steps, 4 epochs of 4 minibatches, lr 5e-4 constant, entropy 0.01, gamma 0.99, global-norm
+  clip 0.5, 2 x 64 relu towers; 1M steps (theirs: 150k at size 8). Solved: the training return
+  holds 0.9 (the treasure, worth 0.99 after its right moves' cost, on more than 90% of episodes);
 - `mc_sb3_zoo`: gymnax MountainCar-v0 (discrete) at RL Zoo's `hyperparams/ppo.yml` MountainCar-v0
   (DLR-RM/rl-baselines3-zoo, commit 00128b5): 16 envs x 16 steps, 4 epochs of minibatches of 64,
   gamma 0.99, GAE 0.98, no entropy bonus, observation normalisation, 1M steps, and SB3's PPO
@@ -46,7 +51,8 @@ from ahpso_jax.run.run_dir import forward_fill
 from common import RESULTS, stamp, stamp_lines, write_csv, write_md
 from reproduce import fmt, train
 
-THRESHOLD = {"gymnax/MountainCarContinuous-v0": 90.0, "gymnax/MountainCar-v0": -110.0}  # gym's reward_threshold
+# gym's reward_threshold; DeepSea: 0.9, the treasure (return 0.99, its right moves paid) on more than 90% of episodes
+THRESHOLD = {"gymnax/MountainCarContinuous-v0": 90.0, "gymnax/MountainCar-v0": -110.0, "gymnax/DeepSea-bsuite": 0.9}
 HOLD = 5  # PPO iterations in a row at or above the threshold: the task is solved
 # name: (task, overrides, source, what this trainer cannot set)
 SETTINGS = {
@@ -71,6 +77,19 @@ SETTINGS = {
         "RL Zoo hyperparams/ppo.yml MountainCar-v0, SB3 PPO defaults",
         "no reward normalisation (VecNormalize's norm_reward)"),
 }
+# gymnax-blines agents/DeepSea-bsuite/ppo.yaml (commit 552c42e): 8 envs x 32 steps, 4 epochs of 4 minibatches,
+# lr 5e-4 constant, gamma 0.99, GAE 0.95, clip 0.2, entropy 0.01, value 0.5, global-norm clip 0.5, 2 x 64 relu
+# towers, 150k steps at gymnax's size 8 (which PPO here solves); run at larger sizes for 1M steps
+DEEPSEA_BLINES = ["total_timesteps=1000000", "ppo.num_envs=8", "ppo.num_steps=32", "ppo.update_epochs=4",
+                  "ppo.num_minibatches=4", "ppo.lr=5e-4", "ppo.anneal_lr=false", "ppo.max_grad_norm=0.5",
+                  "ppo.gamma=0.99", "ppo.gae_lambda=0.95", "ppo.clip_eps=0.2", "ppo.ent_coef=0.01", "ppo.vf_coef=0.5",
+                  "ppo.clip_value=true", "network.actor_hidden=[64,64]", "network.critic_hidden=[64,64]",
+                  "network.activation=relu"]
+for size in (8, 10, 12):
+    SETTINGS[f"deepsea{size}_gymnax_blines"] = (
+        "gymnax/DeepSea-bsuite", DEEPSEA_BLINES + [f"env_kwargs.size={size}"],
+        f"gymnax-blines agents/DeepSea-bsuite/ppo.yaml, size {size}, 1M steps (theirs: size 8, 150k)",
+        "no lr warm-up (theirs: 5% of the run); orthogonal init, not uniform(0.05) biases")
 EVAL_EVERY = 50  # PPO iterations
 QUICK = ["total_timesteps=4096", "ppo.num_envs=4", "ppo.num_steps=64", "ppo.num_minibatches=2", "eval_episodes=2", "eval_every=4",
          "max_episode_steps=50"]
@@ -132,7 +151,8 @@ def main() -> None:
 
     lines = [f"# PPO at its published settings on the tasks with a trap, {seeds} seeds (0-{seeds - 1}); IQM [95% CI]",
              "", f"Solved: the training return holds the task's threshold for {HOLD} PPO iterations in a row "
-             "(MountainCarContinuous-v0 90, MountainCar-v0 -110: gym's reward thresholds).", "",
+             "(MountainCarContinuous-v0 90, MountainCar-v0 -110: gym's reward thresholds; DeepSea-bsuite 0.9: the treasure "
+             "on more than 90% of episodes).", "",
              "| setting | task | source | solved | final evaluation return | best training return | "
              "real env steps a seed | train s (all seeds) | not set here |", "|---|---|---|---|---|---|---|---|---|"]
     for name, num in per_seed.items():
