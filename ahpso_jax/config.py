@@ -159,6 +159,15 @@ class SwarmConfig(_OptimiserOptions):
     # row (iterations that ended episodes; hybrid.stuck_count); a phase that runs starts the count again
     stuck_after: Optional[int] = None
     stuck_margin: float = 0.0
+    # the fitness's behaviour term (not the paper; 0: off): f = -(mean return + progress_weight x the mean of
+    # each episode's furthest progress along the task's known axis, in [0, 1]: envs' Env.progress, e.g.
+    # MountainCar's position, DeepSea's column); swarm.stop_at_return and the exact stop then compare
+    # return + progress_weight
+    progress_weight: float = 0.0
+    # a discrete actor adopted from the swarm (not PPO's own) has its logits multiplied by adopt_gain (not the
+    # paper; 1: off): its greedy actions, which the deterministic fitness scored, stay; its sampled policy,
+    # which PPO plays, is sharper (a fresh actor's logits are nearly equal: it samples almost uniformly)
+    adopt_gain: float = 1.0
     # budgets (null: Algorithm 1, every phase whole but for the exact stop at the task's maximum return,
     # hybrid.search). A phase stops once gbest's fitness return reaches stop_at_return or after `patience`
     # evaluations in a row without a gbest improvement; no phase runs in a cycle whose mean training
@@ -196,6 +205,8 @@ class SwarmConfig(_OptimiserOptions):
         _require(s.stuck_after is None or s.stuck_after >= 1,
                  f"swarm.stuck_after={s.stuck_after} must be >= 1 (or null: phases whether or not PPO is stuck)")
         _require(s.stuck_margin >= 0, f"swarm.stuck_margin={s.stuck_margin} must be >= 0")
+        _require(s.progress_weight >= 0, f"swarm.progress_weight={s.progress_weight} must be >= 0 (0: off)")
+        _require(s.adopt_gain > 0, f"swarm.adopt_gain={s.adopt_gain} must be > 0 (1: off)")
         _require(s.stuck_margin == 0 or s.stuck_after is not None,
                  f"swarm.stuck_margin={s.stuck_margin} needs swarm.stuck_after (the detector it tunes is off)")
         _require(s.actor_hold >= 0, f"swarm.actor_hold={s.actor_hold} must be >= 0 (0: PPO's steps move the actor "

@@ -3,6 +3,7 @@
     cd experiments && python trap_study.py                 # every variant, 16 seeds, ~30 min on 2 cores
     python trap_study.py --variants ppo,explore --seeds 4
     python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
+    python trap_study.py --task deepsea12 --out trap_study_deepsea   # DeepSea of size 12, ~15 min
 
 Every variant is gymnax-blines' PPO setting (`trap_ppo.py`'s `mcc_gymnax_blines`, PPO's best
 published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env steps:
@@ -33,6 +34,23 @@ published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env step
   the velocity clamp of 0.05 is 5% of a layer's scale a step (absolute, it is ~50 of the output
   layer's and ~0.3 of a hidden layer's); `explore_layer_1`: the same with one layer scale a step
   (`swarm.v_max=1 swarm.sigma=1`).
+
+`--task deepsea12`: gymnax DeepSea-bsuite of size 12 (`env_kwargs.size=12`), gymnax-blines' PPO setting
+(`trap_ppo.py`'s `deepsea12_gymnax_blines`: it solves 1 of 16 seeds there, 13 of 16 at gymnax's
+size 8), threshold 0.9 (the treasure on more than 90% of episodes), its own variants:
+
+- `ppo`; `ppo_entropy`: cheap exploration, the entropy bonus 0.05 (the setting's: 0.01);
+- `explore`: one phase after PPO's first iteration of 200 swarm iterations whose particles 1.. are
+  fresh actors (`swarm.start=fresh swarm.start_gain=100`: with gymnax's one-hot observation a
+  fresh actor's logits are small, and a larger output gain makes its greedy actions differ
+  from cell to cell), the fitness's behaviour term on (`swarm.progress_weight=1`: the return plus
+  the furthest column reached, 0 to 1, so a move right that does not reach the treasure is seen
+  as progress, not as its cost), stopped once gbest holds the treasure (fitness 0.9 + 1), the
+  adopted actor's logits x 30 (`swarm.adopt_gain=30`: its greedy path, sampled), and PPO's next
+  50 iterations moving the critic only;
+- `no_search`: `explore` stopped at its start evaluation; `explore_return`: `explore` with the
+  return alone as fitness (`swarm.progress_weight=0`); `explore_unsharpened`: `explore` with the
+  adopted logits as found (`swarm.adopt_gain=1`).
 
 Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
@@ -76,16 +94,36 @@ VARIANTS = {
     "explore_layer": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer"],
     "explore_layer_1": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer", "swarm.v_max=1", "swarm.sigma=1"],
 }
+DEEPSEA_TASK, DEEPSEA_BLINES = SETTINGS["deepsea12_gymnax_blines"][:2]
+DEEPSEA_EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.start_gain=100", "swarm.interval=1",
+                   "swarm.max_phases=1", "swarm.iterations=200", "swarm.stop_at_return=0.9", "swarm.progress_weight=1",
+                   "swarm.adopt_gain=30", "swarm.actor_hold=50"]
+DEEPSEA_VARIANTS = {
+    "ppo": ["algo=ppo"],
+    "ppo_entropy": ["algo=ppo", "ppo.ent_coef=0.05"],
+    "explore": DEEPSEA_EXPLORE,
+    "no_search": DEEPSEA_EXPLORE + ["swarm.stop_at_return=-1e9"],
+    "explore_return": DEEPSEA_EXPLORE + ["swarm.progress_weight=0"],
+    "explore_unsharpened": DEEPSEA_EXPLORE + ["swarm.adopt_gain=1"],
+}
+# --task: (the env, its PPO setting, the variants)
+TASKS = {"mcc": (TASK, BLINES, VARIANTS), "deepsea12": (DEEPSEA_TASK, DEEPSEA_BLINES, DEEPSEA_VARIANTS)}
 EVAL_EVERY = 50  # PPO iterations
 
 
-def numbers(summary: dict, curves: dict, run_dir: Path, hybrid: bool) -> dict:
+def progress_weight(overrides: list[str]) -> float:
+    """The variant's swarm.progress_weight (its last override of it; 0 if none)."""
+    values = [float(o.split("=", 1)[1]) for o in overrides if o.startswith("swarm.progress_weight=")]
+    return values[-1] if values else 0.0
+
+
+def numbers(task: str, summary: dict, curves: dict, run_dir: Path, hybrid: bool) -> dict:
     """Per seed: solved within BUDGET real steps (0/1), the real env steps when the threshold first
     held (NaN if never within it), the final evaluation return, the best training return, the
     phase's real env steps, the first phase's gbest return on its fitness episode and the adopted
     actor's move in layer scales (NaN without a phase)."""
     filled = forward_fill(curves["return"])
-    first = stats.first_sustained(filled, THRESHOLD[TASK], HOLD)
+    first = stats.first_sustained(filled, THRESHOLD[task], HOLD)
     seeds = filled.shape[1]
     at = np.array([curves["env_steps"][f + HOLD - 1, s] if f >= 0 else np.nan for s, f in enumerate(first)])
     solved = np.isfinite(at) & (at <= BUDGET)
@@ -110,17 +148,21 @@ def paired(a, b) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+    parser.add_argument("--task", default="mcc", choices=list(TASKS), help="mcc: MountainCarContinuous-v0; "
+                        "deepsea12: DeepSea-bsuite of size 12 (its own variants)")
+    parser.add_argument("--variants", default=None, help="comma-separated (default: every one of the task's); "
+                        f"mcc: {', '.join(VARIANTS)}; deepsea12: {', '.join(DEEPSEA_VARIANTS)}")
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--first-seed", type=int, default=0, help="seeds FIRST .. FIRST + seeds - 1 (a confirmation "
                         "on seeds no variant was chosen on)")
     parser.add_argument("--quick", action="store_true", help="tiny budgets, 2 seeds (a smoke run)")
     parser.add_argument("--out", default="trap_study", help="folder under experiments/results/ (or a path)")
     args = parser.parse_args()
-    names = args.variants.split(",")
-    unknown = [n for n in names if n not in VARIANTS]
+    task, base, variants = TASKS[args.task]
+    names = args.variants.split(",") if args.variants else list(variants)
+    unknown = [n for n in names if n not in variants]
     if unknown:
-        parser.error(f"--variants: unknown {', '.join(unknown)}; valid: {', '.join(VARIANTS)}")
+        parser.error(f"--variants: unknown {', '.join(unknown)}; valid for --task {args.task}: {', '.join(variants)}")
     seeds = 2 if args.quick else args.seeds
     host_devices.split_cpu(seeds)
     out = RESULTS / args.out
@@ -130,9 +172,9 @@ def main() -> None:
         for name in names:
             print(name, flush=True)
             run_dir = Path(work) / name
-            summary, curves = train(TASK, BLINES + VARIANTS[name] + (QUICK if args.quick else []), seeds,
+            summary, curves = train(task, base + variants[name] + (QUICK if args.quick else []), seeds,
                                     [f"eval_every={EVAL_EVERY}", f"seed={args.first_seed}"], run_dir)
-            per_seed[name] = numbers(summary, curves, run_dir, "algo=ahpso_ppo" in VARIANTS[name])
+            per_seed[name] = numbers(task, summary, curves, run_dir, "algo=ahpso_ppo" in variants[name])
             rows += [[name, args.first_seed + seed] + [f"{per_seed[name][k][seed]:.10g}" for k in per_seed[name]]
                      for seed in range(seeds)]
             curve_rows += rows_of_curves(name, curves, args.first_seed)
@@ -141,24 +183,29 @@ def main() -> None:
               sorted(curve_rows, key=lambda r: (names.index(r[0]), r[1], r[2])), s)
 
     first, last = args.first_seed, args.first_seed + seeds - 1
-    lines = [f"# Escaping the trap: {TASK}, {seeds} paired seeds ({first}-{last}); IQM [95% CI]", "",
+    size = next((o.split("=")[1] for o in base if o.startswith("env_kwargs.size=")), None)
+    lines = [f"# Escaping the trap: {task}{f' of size {size}' if size else ''}, {seeds} paired seeds ({first}-{last}); "
+             "IQM [95% CI]", "",
              f"gymnax-blines' PPO setting, 1M PPO env steps. Solved: the training return holds "
-             f"{THRESHOLD[TASK]:g} for {HOLD} PPO iterations in a row within {BUDGET:,} real env steps (the "
+             f"{THRESHOLD[task]:g} for {HOLD} PPO iterations in a row within {BUDGET:,} real env steps (the "
              "phase's counted). P: paired over the seeds, the share where the row solves and the other does "
-             "not (ties half), 95% bootstrap CI; **+** / **-**: the CI above / below 0.5.", "",
+             "not (ties half), 95% bootstrap CI; **+** / **-**: the CI above / below 0.5. The phase found it: gbest's "
+             f"fitness at or above {THRESHOLD[task]:g} (plus swarm.progress_weight, with the behaviour term: "
+             "the fitness is the return plus that weight times the progress).", "",
              "| variant | overrides | solved | P(solved, vs ppo) | real env steps to solve | final evaluation "
-             "return | the phase's real env steps | phase found the flag (gbest >= 90) | the first adopted actor's "
+             f"return | the phase's real env steps | the phase found it | the first adopted actor's "
              "move (layer scales) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name, num in per_seed.items():
         vs = paired(num["solved"], per_seed["ppo"]["solved"]) if "ppo" in per_seed and name != "ppo" else ""
         to_solve = num["env_steps_to_solve"][np.isfinite(num["env_steps_to_solve"])]
-        hybrid = "algo=ahpso_ppo" in VARIANTS[name]
-        lines.append(f"| {name} | `{' '.join(VARIANTS[name])}` | {int(num['solved'].sum())}/{seeds} | {vs} | "
+        hybrid = "algo=ahpso_ppo" in variants[name]
+        found = THRESHOLD[task] + progress_weight(variants[name])
+        lines.append(f"| {name} | `{' '.join(variants[name])}` | {int(num['solved'].sum())}/{seeds} | {vs} | "
                      + (f"{fmt(stats.iqm_ci(to_solve), 0)} ({len(to_solve)} seeds)" if len(to_solve) else "n/a")
                      + f" | {fmt(stats.iqm_ci(num['final_eval_return']), 1)} | "
                      + (f"{fmt(stats.iqm_ci(num['phase_env_steps']), 0)} | "
-                        f"{int((num['phase_gbest_return'] >= THRESHOLD[TASK]).sum())}/{seeds} | "
+                        f"{int((num['phase_gbest_return'] >= found).sum())}/{seeds} | "
                         f"{fmt(stats.iqm_ci(num['phase_gbest_move']), 2)} |" if hybrid else "| | |"))
     explorers = [n for n in per_seed if n.startswith("explore")]
     if explorers and "no_search" in per_seed:

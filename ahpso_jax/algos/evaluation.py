@@ -78,6 +78,7 @@ class Evaluation:
     lengths: jax.Array  # [episodes] int32: steps up to and including the end
     simulated_steps: jax.Array  # [] int32: episodes x steps computed (whole chunks)
     episodes: Episodes | None  # with record=True
+    progress: jax.Array | None = None  # [episodes]: the furthest `Env.progress` reached (with progress=True)
 
 
 def no_episodes(env: Env, num_episodes: int, steps: int | None = None) -> Episodes:
@@ -91,8 +92,12 @@ def no_episodes(env: Env, num_episodes: int, steps: int | None = None) -> Episod
 
 
 def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = False,
-                  chunk_steps: int | None = None):
-    """Returns `evaluate(actor_params, key, num_episodes) -> Evaluation`; `chunk_steps` None: the env's."""
+                  chunk_steps: int | None = None, progress: bool = False):
+    """Returns `evaluate(actor_params, key, num_episodes) -> Evaluation`; `chunk_steps` None: the env's.
+    With `progress`, each episode's furthest `env.progress` over the states it acted from (its start
+    to the state before its last step) comes back too (the swarm's behaviour term)."""
+    if progress and env.progress is None:
+        raise ValueError(f"{env.name} declares no progress (Env.progress)")
     max_steps = env.max_episode_steps
     chunk_steps = chunk_steps_for(env) if chunk_steps is None else chunk_steps
     chunk = min(chunk_steps, max_steps)
@@ -109,7 +114,9 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
             noise = jnp.pad(noise, [(0, num_chunks * chunk - max_steps)] + [(0, 0)] * (noise.ndim - 1))
 
         def step(carry, noise):
-            state, alive, total, length, end = carry
+            state, alive, total, length, end, reach = carry
+            if progress:
+                reach = jnp.maximum(reach, jnp.where(alive, jax.vmap(env.progress)(state.core), 0.0))
             out = actor.apply(actor_params, state.obs)
             action = networks.mode(out, env.discrete) if noise is None else networks.sample_with_noise(
                 noise, out, env.discrete)
@@ -121,7 +128,7 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
                 row = (state.obs, so.reward, action)
                 ends = alive & so.done
                 end = (jnp.where(ends, so.terminated, end[0]), jnp.where(ends[:, None], so.final_obs, end[1]))
-            return (next_state, alive & ~so.done, total, length, end), row
+            return (next_state, alive & ~so.done, total, length, end, reach), row
 
         def run_chunk(carry):
             episode, c, rows = carry
@@ -133,17 +140,17 @@ def make_evaluate(env: Env, actor, deterministic: bool = True, record: bool = Fa
             return episode, c + 1, rows
 
         def running(carry):
-            (_, alive, _, _, _), c, _ = carry
+            (_, alive, *_), c, _ = carry
             return jnp.any(alive) & (c < num_chunks)
 
         empty = no_episodes(env, num_episodes, num_chunks * chunk)
         end = (empty.terminated, empty.final_obs) if record else None
         episode = (start, jnp.ones((num_episodes,), bool), jnp.zeros((num_episodes,)),
-                   jnp.zeros((num_episodes,), jnp.int32), end)
+                   jnp.zeros((num_episodes,), jnp.int32), end, jnp.zeros((num_episodes,)) if progress else None)
         rows = (empty.obs, empty.reward, empty.action) if record else None
-        (_, _, total, length, end), c, rows = jax.lax.while_loop(running, run_chunk, (episode, jnp.int32(0), rows))
+        (_, _, total, length, end, reach), c, rows = jax.lax.while_loop(running, run_chunk, (episode, jnp.int32(0), rows))
         episodes = (Episodes(rows[0][:max_steps], rows[1][:max_steps], length, *end, rows[2][:max_steps])
                     if record else None)
-        return Evaluation(total, length, c * chunk * num_episodes, episodes)
+        return Evaluation(total, length, c * chunk * num_episodes, episodes, reach)
 
     return evaluate

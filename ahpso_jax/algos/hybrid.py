@@ -176,6 +176,17 @@ def layer_units(swarmed):
     return ravel_pytree({"params": {name: unit(m) for name, m in swarmed["params"].items()}})[0]
 
 
+def output_gain(swarmed, gain: float):
+    """Factors, flattened as `ravel_pytree(swarmed)`: `gain` on the output layer's kernel and bias,
+    1 elsewhere (`swarm.adopt_gain`, not the paper). A discrete actor's logits are that layer's
+    output, so the factor scales them: the greedy action (what a deterministic fitness saw) is the
+    same, the sampled policy sharper (gain > 1)."""
+    out = networks.dense_layers(swarmed["params"])[-1]
+    factors = {name: jax.tree.map(lambda w: jnp.full(w.shape, gain if name == out else 1.0, w.dtype), m)
+               for name, m in swarmed["params"].items()}
+    return ravel_pytree({"params": factors})[0]
+
+
 def make_critic_update(critic, ppo_cfg):
     """Returns (optimizer, update): `update(critic_params, opt_state, episodes, lr) -> (params,
     opt_state, loss before, loss after)`: value regression on `Episodes` toward their returns-to-go
@@ -248,17 +259,23 @@ def stuck_count(best, since, returns, margin: float):
     return best, since
 
 
-def search(evaluate_fitness, x0, unravel, fixed, key, swarm_cfg, episodes: int, stop, start=None):
+def search(evaluate_fitness, x0, unravel, fixed, key, swarm_cfg, episodes: int, stop, start=None,
+           progress_weight: float = 0.0):
     """Eq 6-21 from x0 (Algorithm 1's "for t <- 1 to T", `swarm.run_population`): the start is
     evaluated, then each move, the last one included, until `stop` holds; a stopped phase is the
-    full phase cut short. Fitness f = -(mean return of the particle's `episodes` episodes).
+    full phase cut short. Fitness f = -(mean return of the particle's `episodes` episodes), with
+    `progress_weight` > 0 (`swarm.progress_weight`, not the paper) minus that weight times the mean
+    of the episodes' furthest progress (`evaluate_fitness` made with progress=True).
     `start` [P, D]: the particles' start positions (`fresh_start`; None: x0 + noise).
     Returns (final state, history [iterations + 1], row 0 the start, with each evaluation's env
     steps)."""
 
     def fitness(k_eval, positions):
         ev, real, simulated = play(evaluate_fitness, positions, unravel, fixed, k_eval, episodes)
-        return -ev.returns.mean(axis=1), {"env_steps": real, "env_steps_simulated": simulated}
+        f = -ev.returns.mean(axis=1)
+        if progress_weight:
+            f = f - progress_weight * ev.progress.mean(axis=1)
+        return f, {"env_steps": real, "env_steps_simulated": simulated}
 
     return swarm.run_population(fitness, x0, key, swarm_cfg, stop, start)
 
@@ -307,7 +324,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     # each particle has its own weights: many tiny matmuls, summed pairwise (see kernels.pairwise_dot)
     actor = networks.make_actor(env, cfg.network, cfg.ppo.normalize_obs).clone(dot_general=kernels.pairwise_dot)
     verified = s.accept == "verified"
-    evaluate_fitness = make_evaluate(env, actor, s.deterministic, chunk_steps=chunk_steps)
+    evaluate_fitness = make_evaluate(env, actor, s.deterministic, chunk_steps=chunk_steps,
+                                     progress=s.progress_weight > 0)
     # the critic's data: fresh episodes of the adopted actor's sampling policy, the policy whose V PPO needs
     evaluate_critic = make_evaluate(env, actor, deterministic=False, record=True, chunk_steps=chunk_steps)
     critic_optimizer, update_critic = make_critic_update(networks.make_critic(cfg.network, cfg.ppo.normalize_obs),
@@ -316,7 +334,9 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
     swarm_on = s.iterations > 0
     reuse = s.reuse == "ppo_batch"
     fresh_episodes = s.critic_update or reuse  # the adopted actor's fresh episodes are played
-    stop = stop_rule(env.max_return, s.stop_at_return, s.patience)
+    # with the behaviour term a fitness reaches return + progress_weight (progress <= 1): the stops shift by it
+    stop = stop_rule(*(None if r is None else r + s.progress_weight for r in (env.max_return, s.stop_at_return)),
+                     s.patience)
     nothing_to_reuse = no_episodes(env, s.critic_episodes) if reuse else None  # the first cycle's, a skipped phase's
 
     def init(key) -> HybridState:
@@ -345,7 +365,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             start = None if start is None else start / units
         # Algorithm 1: "for t <- 1 to T do ... end"
         final, history = search(evaluate_fitness, x0, unravel, fixed, k_search, swarm_cfg, s.episodes, stop_or_idle,
-                                start)
+                                start, s.progress_weight)
         start_fitness = history["particle0_fitness"][0]  # particle 0 = the PPO actor, first evaluation
         real, simulated = history["env_steps"].sum(), history["env_steps_simulated"].sum()
         nan = jnp.float32(jnp.nan)
@@ -355,6 +375,9 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             real, simulated = real + real_v, simulated + simulated_v
         else:
             accepted, x_new, verified_gain = jnp.bool_(True), final.gbest, nan
+        move = jnp.sqrt(jnp.mean(((x_new - x0) if s.scale == "layer" else (x_new - x0) / units) ** 2))
+        if s.adopt_gain != 1:  # a discrete actor's logits x adopt_gain: the greedy policy the fitness saw, sharper
+            x_new = jnp.where(jnp.any(x_new != x0), x_new * output_gain(swarmed, s.adopt_gain), x_new)
         new_params = {**params, "actor": join_fixed(unravel(x_new), fixed)}  # Algorithm 1: "theta <- G_best"
         loss_before = loss_after = nan
         episodes = None
@@ -379,7 +402,7 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
             "swarm_value_loss": loss_before,
             "swarm_value_loss_after": loss_after,
             # how far the adopted actor is from PPO's, root-mean-square, in units of each layer's scale
-            "swarm_move": jnp.sqrt(jnp.mean(((x_new - x0) if s.scale == "layer" else (x_new - x0) / units) ** 2)),
+            "swarm_move": move,
             "env_steps_swarm_phase": real,
             "env_steps_swarm_simulated_phase": simulated,
         }

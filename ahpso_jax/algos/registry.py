@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from ahpso_jax.algos import ddpg, hybrid, networks, population, ppo
+from ahpso_jax import envs
 from ahpso_jax import sweep as sweep_lib
 from ahpso_jax.errors import ConfigError
 
@@ -91,6 +92,15 @@ def _check_hybrid(cfg) -> None:
     if cfg.eval_every % interval:
         raise ConfigError(f"eval_every={cfg.eval_every} must be a multiple of swarm.interval={interval} "
                           "(AHPSO-PPO's evaluations fall between cycles)")
+    if cfg.swarm.progress_weight > 0 or cfg.swarm.adopt_gain != 1:  # what the env must have
+        kwargs = cfg.get("env_kwargs") or {}
+        env = envs.make(cfg.env, backend=cfg.env_backend, env_kwargs=dict(kwargs))
+        if cfg.swarm.progress_weight > 0 and env.progress is None:
+            raise ConfigError(f"swarm.progress_weight={cfg.swarm.progress_weight} needs an env with a known axis of "
+                              f"progress (Env.progress); env={cfg.env!r} has none; valid: {', '.join(envs.WITH_PROGRESS)}")
+        if cfg.swarm.adopt_gain != 1 and not env.discrete:
+            raise ConfigError(f"swarm.adopt_gain={cfg.swarm.adopt_gain} needs discrete actions (it scales logits); "
+                              f"env={cfg.env!r} is continuous")
 
 
 def _check_ddpg(cfg) -> None:

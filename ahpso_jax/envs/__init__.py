@@ -42,6 +42,9 @@ def register(name: str, make_fn: Callable[[], Env]) -> None:
     _REGISTERED[name] = make_fn
 
 
+WITH_PROGRESS = tuple(f"{gymnax_env.PREFIX}{i}" for i in gymnax_env.PROGRESS_IDS)  # built-in envs with Env.progress
+
+
 def names() -> list[str]:
     """Every name `make` takes, with `gymnax/<id>` for gymnax's."""
     return [*BUILTIN, *_REGISTERED, f"{gymnax_env.PREFIX}<id>", f"{brax_env.PREFIX}<name>"]

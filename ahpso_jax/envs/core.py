@@ -66,6 +66,10 @@ class Env:
     the balancing tasks); None where it has none or it is not known (it is never guessed). With
     it, `max_return` bounds an episode's return, and a swarm phase stops once its best particle
     scores it: nothing after that can be adopted (docs/ahpso.md).
+
+    `progress(core) -> []`: how far along the task's known axis of progress a state is, in [0, 1]
+    (MountainCar's position from the left wall to the flag, DeepSea's column), for the swarm's
+    behaviour term (`swarm.progress_weight`); None where the task declares none.
     """
 
     name: str
@@ -79,6 +83,7 @@ class Env:
     core_step: Callable[[Any, jax.Array], tuple[Any, jax.Array, jax.Array, jax.Array]]
     reset_pool: bool = False
     max_step_reward: float | None = None
+    progress: Callable[[Any], jax.Array] | None = None
 
     @property
     def discrete(self) -> bool:
@@ -159,4 +164,5 @@ def with_noise(env: Env, obs_noise: float = 0.0, action_noise: float = 0.0) -> E
         core, obs, reward, terminated = env.core_step(core, action)
         return (core, noise_key), obs + obs_noise * jax.random.normal(k_obs, obs.shape), reward, terminated
 
-    return dataclasses.replace(env, core_reset=core_reset, core_step=core_step)
+    progress = None if env.progress is None else (lambda state: env.progress(state[0]))
+    return dataclasses.replace(env, core_reset=core_reset, core_step=core_step, progress=progress)

@@ -89,6 +89,24 @@ def _keywords(env_id: str) -> str:
     return ", ".join(names) if names else "none"
 
 
+PROGRESS_IDS = ("MountainCar-v0", "MountainCarContinuous-v0", "DeepSea-bsuite")  # the ids `_progress` knows
+
+
+def _progress(gym_env, params):
+    """`Env.progress` for the gymnax tasks with a known axis of progress (None for the rest): the
+    car's position from the left wall (-1.2) to the flag on MountainCar-v0 and
+    MountainCarContinuous-v0, clipped to [0, 1]; the column on DeepSea-bsuite, 0 at the start and
+    1 at the treasure's. Read from gymnax's state (its observation of the last DeepSea row is
+    all zeros)."""
+    name = getattr(gym_env, "name", "")
+    if name in ("MountainCar-v0", "MountainCarContinuous-v0"):
+        low, goal = float(params.min_position), float(params.goal_position)
+        return lambda core: jnp.clip((core[0].position - low) / (goal - low), 0.0, 1.0)
+    if name == "DeepSea-bsuite":
+        return lambda core: core[0].column / max(gym_env.size - 1, 1)
+    return None
+
+
 def _bound(x, shape) -> float | np.ndarray:
     values = np.broadcast_to(np.asarray(x, np.float32), shape).ravel()
     return float(values[0]) if np.all(values == values[0]) else values
@@ -135,4 +153,4 @@ def from_gymnax(gym_env, params=None, name: str | None = None, max_episode_steps
     obs_shape = jax.eval_shape(core_reset, jax.random.PRNGKey(0))[1].shape
     return Env(name=name, obs_size=int(obs_shape[0]), action_size=action_size, num_actions=num_actions,
                action_low=low, action_high=high, max_episode_steps=int(limit), core_reset=core_reset,
-               core_step=core_step)
+               core_step=core_step, progress=_progress(gym_env, params))
