@@ -113,6 +113,12 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     (["env=gymnax/DeepSea-bsuite", "env_kwargs.sise=20"],
      "env_kwargs={'sise': 20}: gymnax.make('DeepSea-bsuite', ...) refused them (DeepSea.__init__() got an "
      "unexpected keyword argument 'sise'); its keywords: size, action_mapping_key"),
+    (["swarm.progress_weight=-1"], "swarm.progress_weight=-1.0 must be >= 0 (0: off)"),
+    (["swarm.progress_weight=1"], "swarm.progress_weight=1.0 needs an env with a known axis of progress (Env.progress); "
+     "env='cartpole' has none; valid: gymnax/MountainCar-v0, gymnax/MountainCarContinuous-v0, gymnax/DeepSea-bsuite"),
+    (["swarm.adopt_gain=0"], "swarm.adopt_gain=0.0 must be > 0 (1: off)"),
+    (["env=gymnax/MountainCarContinuous-v0", "swarm.adopt_gain=30"],
+     "swarm.adopt_gain=30.0 needs discrete actions (it scales logits); env='gymnax/MountainCarContinuous-v0' is continuous"),
     (["env_kwargs.a.b=1"], "bad key 'env_kwargs.a.b': the env's keyword arguments are env_kwargs.<name>=<value>"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, monkeypatch, capsys, args, message):

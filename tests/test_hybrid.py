@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
 
-from ahpso_jax import config, tracing, training
+from ahpso_jax import config, envs, tracing, training
 from ahpso_jax.algos import hybrid, networks, ppo
 from ahpso_jax.algos.evaluation import Episodes, make_evaluate
 
@@ -760,3 +760,103 @@ def test_actor_hold_leaves_the_adopted_actor_to_the_critic_for_that_many_iterati
     assert not np.array_equal(actors[4], actors[3])
     assert all(not np.array_equal(critics[i + 1], critics[i]) for i in range(1, 4))
     assert [int(s.hold) for s in states[1:]] == [2, 1, 0, 0]
+
+
+class _TableActor:
+    """A discrete actor whose logits are a lookup table of the one-hot observation's cell
+    (params [cells, actions]): a policy that can be written down by hand."""
+
+    @staticmethod
+    def apply(params, obs):
+        return params[jnp.argmax(obs, axis=-1)]
+
+
+def test_progress_is_the_furthest_column_reached_and_sees_the_path_to_deepseas_treasure():
+    """`Env.progress` on DeepSea is the column over size - 1, and an evaluation with progress=True
+    returns each episode's furthest progress over the states it acted from: the policy that moves
+    right in every cell (gymnax's action mapping) reaches the treasure (return 0.99) and progress 1;
+    one that moves right on the first 3 rows only gets 3 / 5; moving left, 0."""
+    from ahpso_jax.algos.evaluation import make_evaluate
+
+    size = 6
+    env = envs.make("gymnax/DeepSea-bsuite", env_kwargs={"size": size})
+    import gymnax
+
+    mapping = np.asarray(gymnax.make("DeepSea-bsuite", size=size)[0].action_mapping)  # the action that is right
+    evaluate = make_evaluate(env, _TableActor, deterministic=True, progress=True)
+
+    def table(right_rows):
+        logits = np.zeros((size * size, 2), np.float32)
+        for row in range(size):
+            for col in range(size):
+                go = mapping[row, col] if row < right_rows else 1 - mapping[row, col]
+                logits[row * size + col, go] = 1.0
+        return jnp.asarray(logits)
+
+    for right_rows, progress, ret in ((size, 1.0, 0.99), (3, 3 / 5, None), (0, 0.0, 0.0)):
+        ev = evaluate(table(right_rows), jax.random.PRNGKey(0), 2)
+        np.testing.assert_allclose(ev.progress, progress, rtol=1e-6)
+        if ret is not None:
+            np.testing.assert_allclose(ev.returns, ret, rtol=1e-5)
+    assert make_evaluate(env, _TableActor).__call__(table(0), jax.random.PRNGKey(0), 2).progress is None
+    with pytest.raises(ValueError, match="declares no progress"):
+        make_evaluate(envs.make("cartpole"), _TableActor, progress=True)
+
+
+def test_mountain_car_progress_is_the_position_from_the_left_wall_to_the_flag():
+    env = envs.make("gymnax/MountainCar-v0")
+    state = env.reset(jax.random.PRNGKey(0))
+    position = float(state.core[0].position)
+    assert float(env.progress(state.core)) == pytest.approx((position + 1.2) / 1.7)
+    noisy = envs.make("gymnax/MountainCar-v0", obs_noise=0.1)  # the noise wrapper keeps it, on its own state
+    assert float(noisy.progress(noisy.reset(jax.random.PRNGKey(0)).core)) == pytest.approx((position + 1.2) / 1.7)
+
+
+def test_the_behaviour_term_adds_progress_weight_times_progress_to_the_fitness():
+    """`swarm.progress_weight=w`: each particle's fitness is -(mean return + w x mean progress) of
+    its episodes (progress from the evaluation itself), and the exact stop moves to the maximum
+    return + w."""
+    from ahpso_jax.algos.evaluation import make_evaluate
+
+    env = envs.make("gymnax/DeepSea-bsuite", env_kwargs={"size": 6})
+    cfg = config.load(["env=gymnax/DeepSea-bsuite", "env_kwargs.size=6", "swarm.num_particles=4",
+                       "swarm.iterations=2", "network.actor_hidden=[8]", "network.critic_hidden=[8]"])
+    actor = networks.make_actor(env, cfg.network)
+    params = actor.init(jax.random.PRNGKey(1), jnp.zeros(env.obs_size))
+    swarmed, fixed = hybrid.split_fixed(params)
+    x0, unravel = ravel_pytree(swarmed)
+    start = hybrid.fresh_start(actor, env.obs_size, x0, jax.random.PRNGKey(2), 4, 300.0)
+    evaluate = make_evaluate(env, actor, progress=True)
+    key = jax.random.PRNGKey(3)
+    final, history = {}, {}
+    for w in (0.0, 2.0):
+        final[w], history[w] = hybrid.search(evaluate, x0, unravel, fixed, key, hybrid.swarm_config(cfg.swarm), 2,
+                                             None, start, w)
+    ev, _, _ = hybrid.play(evaluate, start, unravel, fixed, jax.random.split(jax.random.split(key)[0])[1], 2)
+    assert (ev.progress > 0).any()  # some fresh actor moves right: the term is seen
+    for w in (0.0, 2.0):  # the start evaluation's row: every particle's fitness, its mean and its best
+        f = -(ev.returns.mean(1) + w * ev.progress.mean(1))
+        np.testing.assert_allclose(history[w]["mean_fitness"][0], f.mean(), rtol=1e-6)
+        np.testing.assert_allclose(history[w]["gbest_fitness"][0], f.min(), rtol=1e-6)
+    assert history[2.0]["gbest_fitness"][0] < history[0.0]["gbest_fitness"][0]
+
+
+def test_adopt_gain_sharpens_a_discrete_adopted_actors_logits_and_keeps_its_greedy_actions():
+    """`swarm.adopt_gain=g`: the adopted actor (not PPO's own) is gbest with its output layer's
+    kernel and bias times g, so its logits are g times gbest's: the same argmax in every cell."""
+    cfg, env, init, phase = make_phase(["swarm.adopt_gain=30", "env=gymnax/DeepSea-bsuite", "env_kwargs.size=6",
+                                        "swarm.start=fresh", "swarm.start_gain=100", "max_episode_steps=6"])
+    cfg1, _, _, phase1 = make_phase(["env=gymnax/DeepSea-bsuite", "env_kwargs.size=6", "swarm.start=fresh",
+                                     "swarm.start_gain=100", "max_episode_steps=6"])
+    state = init(jax.random.PRNGKey(0))
+    params, opt = state.ppo.params, state.critic_opt_state
+    sharp = phase(params, opt, jax.random.PRNGKey(4), LR)
+    plain = phase1(params, opt, jax.random.PRNGKey(4), LR)
+    assert float(plain.metrics["swarm_move"]) > 0  # the phase adopted an actor other than PPO's
+    assert float(sharp.metrics["swarm_move"]) == float(plain.metrics["swarm_move"])
+    actor = networks.make_actor(env, cfg.network, cfg.ppo.normalize_obs)
+    cells = jnp.eye(env.obs_size)
+    logits_sharp = actor.apply(sharp.params["actor"], cells)
+    logits_plain = actor.apply(plain.params["actor"], cells)
+    np.testing.assert_allclose(logits_sharp, 30 * logits_plain, rtol=1e-4, atol=1e-6)
+    np.testing.assert_array_equal(jnp.argmax(logits_sharp, -1), jnp.argmax(logits_plain, -1))
