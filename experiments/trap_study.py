@@ -50,7 +50,8 @@ size 8), threshold 0.9 (the treasure on more than 90% of episodes), its own vari
   50 iterations moving the critic only;
 - `no_search`: `explore` stopped at its start evaluation; `explore_return`: `explore` with the
   return alone as fitness (`swarm.progress_weight=0`); `explore_unsharpened`: `explore` with the
-  adopted logits as found (`swarm.adopt_gain=1`).
+  adopted logits as found (`swarm.adopt_gain=1`); `explore_adopt10`, `explore_adopt100`: `explore`
+  with the adopted logits x 10 and x 100.
 
 Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
@@ -105,6 +106,8 @@ DEEPSEA_VARIANTS = {
     "no_search": DEEPSEA_EXPLORE + ["swarm.stop_at_return=-1e9"],
     "explore_return": DEEPSEA_EXPLORE + ["swarm.progress_weight=0"],
     "explore_unsharpened": DEEPSEA_EXPLORE + ["swarm.adopt_gain=1"],
+    "explore_adopt10": DEEPSEA_EXPLORE + ["swarm.adopt_gain=10"],
+    "explore_adopt100": DEEPSEA_EXPLORE + ["swarm.adopt_gain=100"],
 }
 # --task: (the env, its PPO setting, the variants)
 TASKS = {"mcc": (TASK, BLINES, VARIANTS), "deepsea12": (DEEPSEA_TASK, DEEPSEA_BLINES, DEEPSEA_VARIANTS)}
