@@ -169,13 +169,13 @@ def greedy_holds() -> str:
 
 
 @functools.cache
-def trap():
-    return table(RESULTS / "trap_ppo" / "per_seed.csv", key="setting")
+def trap(study: str = "trap_ppo"):
+    return table(RESULTS / study / "per_seed.csv", key="setting")
 
 
-def trap_row(setting: str) -> str:
+def trap_row(setting: str, study: str = "trap_ppo") -> str:
     """A row of results.md's trap table, from the per-seed file (solved, and two IQM [CI] columns)."""
-    x = trap()[setting]
+    x = trap(study)[setting]
     cells = [f"{int(x['solved'].sum())}/{len(x['solved'])}"] + [
         "{:,.1f} [{:,.1f}, {:,.1f}]".format(*stats.iqm_ci(x[c])) for c in ("final_eval_return", "best_training_return")]
     return " | ".join(cells) + " |"
@@ -225,6 +225,37 @@ def trap_search_vs_no_search(variant: str, study: str = "trap_study") -> str:
 def phase_found(variant: str, study: str = "trap_study") -> str:
     g = trap_study(study)[variant]["phase_gbest_return"]
     return f"{int((g >= 90).sum())} of {len(g)}"
+
+
+def deepsea_holds() -> str:
+    """results.md: how many seeds end at DeepSea's treasure (final deterministic return >= 0.9)."""
+    end = {v: int((x["final_eval_return"] >= 0.9).sum()) for st in ("trap_study_deepsea", "trap_study_deepsea_gain")
+           for v, x in trap_study(st).items()}
+    solved = trap_study("trap_study_deepsea")["explore"]["solved"]
+    kept = trap_study("trap_study_deepsea")["explore"]["final_eval_return"] >= 0.9
+    assert not (kept & (solved == 0)).any()  # every seed that ends at the treasure solved it first
+    return (f"explore's final deterministic return is 0.99 on {end['explore']} of 16 seeds (PPO's on {end['ppo']}); "
+            f"the other {int(solved.sum()) - end['explore']} solved seeds fall back to going left later in the run "
+            f"and end there. The sharper the logits, the more fall: x 10 holds {end['explore_adopt10']} of 16 at the "
+            f"end, x 30 {end['explore']}, x 100 {end['explore_adopt100']}.")
+
+
+def deepsea_found() -> str:
+    """results.md: the first phase's gbest holds the treasure (fitness >= 0.9 + the progress weight 1)."""
+    x = trap_study("trap_study_deepsea")
+    found = {v: int((x[v]["phase_gbest_return"] >= 1.9).sum()) for v in ("explore", "explore_unsharpened")}
+    ret = int((x["explore_return"]["phase_gbest_return"] >= 0.9).sum())
+    return (f"explore's phase reaches it on {found['explore']} of 16 seeds, and those {found['explore']} solve: "
+            f"P = {paired(x['explore']['solved'], x['ppo']['solved'])} against PPO and P = "
+            f"{paired(x['explore']['solved'], x['no_search']['solved'])} against no_search, so the swarm's moves, not "
+            f"the fresh draws alone, find it. With the return alone as fitness the phase reaches it on {ret} of 16")
+
+
+def test_the_deepsea_gain_study_reran_ppo_and_explore_to_the_same_numbers():
+    for variant in ("ppo", "explore"):
+        for key, value in trap_study("trap_study_deepsea")[variant].items():
+            np.testing.assert_array_equal(trap_study("trap_study_deepsea_gain")[variant][key], value,
+                                          err_msg=f"{variant} {key}")
 
 
 def search_alone() -> str:
@@ -486,6 +517,16 @@ CLAIMS = [
        functools.partial(lambda v: f"| {v} | " + trap_study_row(v, "trap_study_layer"), v))
       for v in ("explore_layer", "explore_layer_1")),
     ("trap study: how far the found actor is", "docs/results.md", layer_scale_move),
+    *((f"trap: DeepSea size {n}", "docs/results.md", functools.partial(lambda n: (
+        f"size {n}, 1M steps | DeepSea-bsuite | " + trap_row(f"deepsea{n}_gymnax_blines", "trap_ppo_deepsea")), n))
+      for n in (8, 10, 12)),
+    *((f"trap study, DeepSea: {v}", "docs/results.md",
+       functools.partial(lambda v, st: f"| {v} | " + trap_study_row(v, st), v, st))
+      for st, vs in (("trap_study_deepsea", ("ppo", "ppo_entropy", "explore", "no_search", "explore_return",
+                                              "explore_unsharpened")),
+                     ("trap_study_deepsea_gain", ("explore_adopt10", "explore_adopt100"))) for v in vs),
+    ("trap study, DeepSea: the phase finds the treasure", "docs/results.md", deepsea_found),
+    ("trap study, DeepSea: it does not hold", "docs/results.md", deepsea_holds),
     ("trap study: the search alone", "docs/results.md", search_alone),
     ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
     ("trap study: when the stuck detector fires", "docs/results.md", stuck_phases),
@@ -516,6 +557,15 @@ CLAIMS = [
         f"(100-D Ackley, bounded: {swarm_bench()['bounded', 'ackley', 100, 'ahpso_fixed']:.1f} against PSO's "
         f"{swarm_bench()['bounded', 'ackley', 100, 'pso']:.1f})")),
     ("README: the trap", "README.md", trap_in_the_readme),
+    ("README: DeepSea", "README.md", lambda: (
+        "DeepSea of size 12 (PPO's best published setting solves {} of 16 seeds),".format(
+            int(trap("trap_ppo_deepsea")["deepsea12_gymnax_blines"]["solved"].sum()))
+        + " one phase whose fitness also sees the furthest column reached (`swarm.progress_weight=1`), its found "
+        "actor's logits sharpened for PPO (`swarm.adopt_gain=30`), solves {} of 16 seeds, P = {} against PPO and "
+        "separated from the no-search control, but only {} of 16 still hold the treasure at the end".format(
+            int(trap_study("trap_study_deepsea")["explore"]["solved"].sum()),
+            paired(trap_study("trap_study_deepsea")["explore"]["solved"], trap_study("trap_study_deepsea")["ppo"]["solved"]),
+            int((trap_study("trap_study_deepsea")["explore"]["final_eval_return"] >= 0.9).sum())))),
     ("population: the swarm keeps moving", "docs/results.md", lambda: (
         f"by a median of {lr_moves('cartpole', 'ahpso')} decades a step under the swarm")),
     ("population: PBT's rule moves less", "docs/results.md", lambda: (
