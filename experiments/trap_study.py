@@ -196,7 +196,7 @@ def main() -> None:
              f"fitness at or above {THRESHOLD[task]:g} (plus swarm.progress_weight, with the behaviour term: "
              "the fitness is the return plus that weight times the progress).", "",
              "| variant | overrides | solved | P(solved, vs ppo) | real env steps to solve | final evaluation "
-             f"return | the phase's real env steps | the phase found it | the first adopted actor's "
+             "return | the phase's real env steps | the phase found it | the first adopted actor's "
              "move (layer scales) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name, num in per_seed.items():
