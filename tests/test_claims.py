@@ -526,6 +526,18 @@ CLAIMS = [
                                               "explore_unsharpened")),
                      ("trap_study_deepsea_gain", ("explore_adopt10", "explore_adopt100"))) for v in vs),
     ("trap study, DeepSea: the phase finds the treasure", "docs/results.md", deepsea_found),
+    *((f"trap study, DeepSea confirmed: {v}", "docs/results.md",
+       functools.partial(lambda v: f"| {v}, seeds 16-31 | " + trap_study_row(v, "trap_study_deepsea_confirm"), v))
+      for v in ("ppo", "explore", "no_search")),
+    ("trap study, DeepSea confirmed: found and held", "docs/results.md", lambda: (
+        "explore against no_search: P = {}. The phase finds the treasure on {} of 16, and {} of 16 end at it (PPO's "
+        "{} solved seeds end going left)".format(
+            paired(trap_study("trap_study_deepsea_confirm")["explore"]["solved"],
+                   trap_study("trap_study_deepsea_confirm")["no_search"]["solved"]),
+            int((trap_study("trap_study_deepsea_confirm")["explore"]["phase_gbest_return"] >= 1.9).sum()),
+            int((trap_study("trap_study_deepsea_confirm")["explore"]["final_eval_return"] >= 0.9).sum()),
+            int((trap_study("trap_study_deepsea_confirm")["ppo"]["solved"]
+                 * (trap_study("trap_study_deepsea_confirm")["ppo"]["final_eval_return"] < 0.9)).sum())))),
     ("trap study, DeepSea: it does not hold", "docs/results.md", deepsea_holds),
     ("trap study: the search alone", "docs/results.md", search_alone),
     ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
@@ -562,9 +574,11 @@ CLAIMS = [
             int(trap("trap_ppo_deepsea")["deepsea12_gymnax_blines"]["solved"].sum()))
         + " one phase whose fitness also sees the furthest column reached (`swarm.progress_weight=1`), its found "
         "actor's logits sharpened for PPO (`swarm.adopt_gain=30`), solves {} of 16 seeds, P = {} against PPO and "
-        "separated from the no-search control, but only {} of 16 still hold the treasure at the end".format(
+        "separated from the no-search control ({} of 16 on fresh seeds), but only {} of 16 still hold the treasure at "
+        "the end".format(
             int(trap_study("trap_study_deepsea")["explore"]["solved"].sum()),
             paired(trap_study("trap_study_deepsea")["explore"]["solved"], trap_study("trap_study_deepsea")["ppo"]["solved"]),
+            int(trap_study("trap_study_deepsea_confirm")["explore"]["solved"].sum()),
             int((trap_study("trap_study_deepsea")["explore"]["final_eval_return"] >= 0.9).sum())))),
     ("population: the swarm keeps moving", "docs/results.md", lambda: (
         f"by a median of {lr_moves('cartpole', 'ahpso')} decades a step under the swarm")),
