@@ -41,9 +41,9 @@ size 8), threshold 0.9 (the treasure on more than 90% of episodes), its own vari
 
 - `ppo`; `ppo_entropy`: cheap exploration, the entropy bonus 0.05 (the setting's: 0.01);
 - `explore`: one phase after PPO's first iteration of 200 swarm iterations whose particles 1.. are
-  fresh actors (`swarm.start=fresh swarm.start_gain=100`: with gymnax's one-hot observation a
-  fresh actor's logits are small, and a larger output gain makes its greedy actions differ
-  from cell to cell), the fitness's behaviour term on (`swarm.progress_weight=1`: the return plus
+  fresh actors (`swarm.start=fresh swarm.start_gain=100`: the gain leaves a fresh actor's greedy
+  actions as they are and sets its output layer's scale against the swarm's absolute steps; chosen
+  in a 4-seed pilot), the fitness's behaviour term on (`swarm.progress_weight=1`: the return plus
   the furthest column reached, 0 to 1, so a move right that does not reach the treasure is seen
   as progress, not as its cost), stopped once gbest holds the treasure (fitness 0.9 + 1), the
   adopted actor's logits x 30 (`swarm.adopt_gain=30`: its greedy path, sampled), and PPO's next
