@@ -842,21 +842,25 @@ def test_the_behaviour_term_adds_progress_weight_times_progress_to_the_fitness()
 
 
 def test_adopt_gain_sharpens_a_discrete_adopted_actors_logits_and_keeps_its_greedy_actions():
-    """`swarm.adopt_gain=g`: the adopted actor (not PPO's own) is gbest with its output layer's
-    kernel and bias times g, so its logits are g times gbest's: the same argmax in every cell."""
-    cfg, env, init, phase = make_phase(["swarm.adopt_gain=30", "env=gymnax/DeepSea-bsuite", "env_kwargs.size=6",
-                                        "swarm.start=fresh", "swarm.start_gain=100", "max_episode_steps=6"])
-    cfg1, _, _, phase1 = make_phase(["env=gymnax/DeepSea-bsuite", "env_kwargs.size=6", "swarm.start=fresh",
-                                     "swarm.start_gain=100", "max_episode_steps=6"])
+    """`swarm.adopt_gain=g`: the adopted actor (not PPO's own) is the phase's gbest with its output
+    layer's kernel and bias times g, so its logits are g times gbest's: the same argmax in every
+    cell; the reported move is gbest's own."""
+    cfg, env, init, phase = make_phase(["swarm.adopt_gain=30", "env=gymnax/DeepSea-bsuite", "env_kwargs.size=4",
+                                        "swarm.start=fresh", "swarm.start_gain=100", "max_episode_steps=4",
+                                        "swarm.critic_update=false", "swarm.progress_weight=1", "network.actor_hidden=[8]",
+                                        "network.critic_hidden=[8]"])
     state = init(jax.random.PRNGKey(0))
-    params, opt = state.ppo.params, state.critic_opt_state
-    sharp = phase(params, opt, jax.random.PRNGKey(4), LR)
-    plain = phase1(params, opt, jax.random.PRNGKey(4), LR)
-    assert float(plain.metrics["swarm_move"]) > 0  # the phase adopted an actor other than PPO's
-    assert float(sharp.metrics["swarm_move"]) == float(plain.metrics["swarm_move"])
+    result = jax.jit(lambda p, o, k: phase(p, o, k, LR))(state.ppo.params, state.critic_opt_state,
+                                                          jax.random.PRNGKey(4))
+    swarmed, fixed = hybrid.split_fixed(state.ppo.params["actor"])
+    x0, unravel = ravel_pytree(swarmed)
+    gbest = result.swarm.gbest
+    assert float(jnp.abs(gbest - x0).max()) > 0  # the phase adopted an actor other than PPO's
+    assert float(result.metrics["swarm_move"]) == pytest.approx(
+        float(jnp.sqrt(jnp.mean(((gbest - x0) / hybrid.layer_units(swarmed)) ** 2))), rel=1e-6)
     actor = networks.make_actor(env, cfg.network, cfg.ppo.normalize_obs)
     cells = jnp.eye(env.obs_size)
-    logits_sharp = actor.apply(sharp.params["actor"], cells)
-    logits_plain = actor.apply(plain.params["actor"], cells)
-    np.testing.assert_allclose(logits_sharp, 30 * logits_plain, rtol=1e-4, atol=1e-6)
-    np.testing.assert_array_equal(jnp.argmax(logits_sharp, -1), jnp.argmax(logits_plain, -1))
+    logits = actor.apply(result.params["actor"], cells)
+    found = actor.apply(hybrid.join_fixed(unravel(gbest), fixed), cells)
+    np.testing.assert_allclose(logits, 30 * found, rtol=1e-4, atol=1e-6)
+    np.testing.assert_array_equal(jnp.argmax(logits, -1), jnp.argmax(found, -1))
