@@ -240,6 +240,17 @@ def deepsea_holds() -> str:
             f"end, x 30 {end['explore']}, x 100 {end['explore_adopt100']}.")
 
 
+def deepsea_ppo_falls() -> str:
+    """results.md: PPO's own solved DeepSea seeds that end away from the treasure."""
+    x = trap("trap_ppo_deepsea")
+    cells = []
+    for n in (8, 10):
+        v = x[f"deepsea{n}_gymnax_blines"]
+        fell = int(((v["solved"] == 1) & (v["final_eval_return"] < 0.9)).sum())
+        cells.append(f"{fell} of {int(v['solved'].sum())}")
+    return f"of its own solved seeds, {cells[0]} end going left at size 8 and {cells[1]} at size 10"
+
+
 def deepsea_found() -> str:
     """results.md: the first phase's gbest holds the treasure (fitness >= 0.9 + the progress weight 1)."""
     x = trap_study("trap_study_deepsea")
@@ -539,6 +550,7 @@ CLAIMS = [
             int((trap_study("trap_study_deepsea_confirm")["ppo"]["solved"]
                  * (trap_study("trap_study_deepsea_confirm")["ppo"]["final_eval_return"] < 0.9)).sum())))),
     ("trap study, DeepSea: it does not hold", "docs/results.md", deepsea_holds),
+    ("trap study, DeepSea: PPO falls too", "docs/results.md", deepsea_ppo_falls),
     ("trap study: the search alone", "docs/results.md", search_alone),
     ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
     ("trap study: when the stuck detector fires", "docs/results.md", stuck_phases),
