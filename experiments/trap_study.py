@@ -51,7 +51,9 @@ size 8), threshold 0.9 (the treasure on more than 90% of episodes), its own vari
 - `no_search`: `explore` stopped at its start evaluation; `explore_return`: `explore` with the
   return alone as fitness (`swarm.progress_weight=0`); `explore_unsharpened`: `explore` with the
   adopted logits as found (`swarm.adopt_gain=1`); `explore_adopt10`, `explore_adopt100`: `explore`
-  with the adopted logits x 10 and x 100.
+  with the adopted logits x 10 and x 100; `explore_lr1e-4`, `explore_ent05`: `explore` with PPO's
+  learning rate 1e-4 (the setting's: 5e-4) or its entropy bonus 0.05 (0.01), whether smaller
+  steps or more entropy keep the treasure once found (not the published setting).
 
 Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
@@ -108,6 +110,8 @@ DEEPSEA_VARIANTS = {
     "explore_unsharpened": DEEPSEA_EXPLORE + ["swarm.adopt_gain=1"],
     "explore_adopt10": DEEPSEA_EXPLORE + ["swarm.adopt_gain=10"],
     "explore_adopt100": DEEPSEA_EXPLORE + ["swarm.adopt_gain=100"],
+    "explore_lr1e-4": DEEPSEA_EXPLORE + ["ppo.lr=1e-4"],
+    "explore_ent05": DEEPSEA_EXPLORE + ["ppo.ent_coef=0.05"],
 }
 # --task: (the env, its PPO setting, the variants)
 TASKS = {"mcc": (TASK, BLINES, VARIANTS), "deepsea12": (DEEPSEA_TASK, DEEPSEA_BLINES, DEEPSEA_VARIANTS)}
