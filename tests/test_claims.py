@@ -251,6 +251,20 @@ def deepsea_ppo_falls() -> str:
     return f"of its own solved seeds, {cells[0]} end going left at size 8 and {cells[1]} at size 10"
 
 
+def deepsea_hold_study() -> str:
+    """results.md: trap_study_deepsea_hold's solved seeds that end at the treasure, against explore's."""
+    x, e = trap_study("trap_study_deepsea_hold"), trap_study("trap_study_deepsea")["explore"]
+    end = {v: (x[v]["final_eval_return"] >= 0.9).astype(float) for v in ("explore_lr1e-4", "explore_ent05")}
+    solved = {v: int(x[v]["solved"].sum()) for v in end}
+    assert all(not (end[v] * (1 - x[v]["solved"])).any() for v in end)  # every seed at the treasure solved first
+    ps = {paired(end[v], (e["final_eval_return"] >= 0.9).astype(float)) for v in end}
+    assert len(ps) == 1, ps  # the doc gives one P for both
+    return (f"With lr 1e-4 {'all ' if int(end['explore_lr1e-4'].sum()) == solved['explore_lr1e-4'] else ''}"
+            f"{solved['explore_lr1e-4']} solved seeds end at the treasure; with entropy 0.05, "
+            f"{int(end['explore_ent05'].sum())} of {solved['explore_ent05']}. Against explore's "
+            f"{int((e['final_eval_return'] >= 0.9).sum())} of 16 ending there, P = {ps.pop()} for each")
+
+
 def deepsea_found() -> str:
     """results.md: the first phase's gbest holds the treasure (fitness >= 0.9 + the progress weight 1)."""
     x = trap_study("trap_study_deepsea")
@@ -262,11 +276,12 @@ def deepsea_found() -> str:
             f"the fresh draws alone, find it. With the return alone as fitness the phase reaches it on {ret} of 16")
 
 
-def test_the_deepsea_gain_study_reran_ppo_and_explore_to_the_same_numbers():
-    for variant in ("ppo", "explore"):
+@pytest.mark.parametrize("study, variants", [("trap_study_deepsea_gain", ("ppo", "explore")),
+                                             ("trap_study_deepsea_hold", ("ppo",))])
+def test_the_later_deepsea_studies_reran_ppo_and_explore_to_the_same_numbers(study, variants):
+    for variant in variants:
         for key, value in trap_study("trap_study_deepsea")[variant].items():
-            np.testing.assert_array_equal(trap_study("trap_study_deepsea_gain")[variant][key], value,
-                                          err_msg=f"{variant} {key}")
+            np.testing.assert_array_equal(trap_study(study)[variant][key], value, err_msg=f"{study} {variant} {key}")
 
 
 def search_alone() -> str:
@@ -551,6 +566,10 @@ CLAIMS = [
                  * (trap_study("trap_study_deepsea_confirm")["ppo"]["final_eval_return"] < 0.9)).sum())))),
     ("trap study, DeepSea: it does not hold", "docs/results.md", deepsea_holds),
     ("trap study, DeepSea: PPO falls too", "docs/results.md", deepsea_ppo_falls),
+    *((f"trap study, DeepSea hold: {v}", "docs/results.md",
+       functools.partial(lambda v: f"| {v} | " + trap_study_row(v, "trap_study_deepsea_hold"), v))
+      for v in ("explore_lr1e-4", "explore_ent05")),
+    ("trap study, DeepSea hold: who ends at the treasure", "docs/results.md", deepsea_hold_study),
     ("trap study: the search alone", "docs/results.md", search_alone),
     ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
     ("trap study: when the stuck detector fires", "docs/results.md", stuck_phases),
