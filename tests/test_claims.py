@@ -227,12 +227,17 @@ def phase_found(variant: str, study: str = "trap_study") -> str:
     return f"{int((g >= 90).sum())} of {len(g)}"
 
 
+def at_treasure(x: dict) -> np.ndarray:
+    """Per seed of a DeepSea run: its final deterministic evaluation is at the treasure (>= 0.9)."""
+    return x["final_eval_return"] >= 0.9
+
+
 def deepsea_holds() -> str:
     """results.md: how many seeds end at DeepSea's treasure (final deterministic return >= 0.9)."""
-    end = {v: int((x["final_eval_return"] >= 0.9).sum()) for st in ("trap_study_deepsea", "trap_study_deepsea_gain")
+    end = {v: int(at_treasure(x).sum()) for st in ("trap_study_deepsea", "trap_study_deepsea_gain")
            for v, x in trap_study(st).items()}
     solved = trap_study("trap_study_deepsea")["explore"]["solved"]
-    kept = trap_study("trap_study_deepsea")["explore"]["final_eval_return"] >= 0.9
+    kept = at_treasure(trap_study("trap_study_deepsea")["explore"])
     assert not (kept & (solved == 0)).any()  # every seed that ends at the treasure solved it first
     return (f"explore's final deterministic return is 0.99 on {end['explore']} of 16 seeds (PPO's on {end['ppo']}); "
             f"the other {int(solved.sum()) - end['explore']} solved seeds fall back to going left later in the run "
@@ -246,7 +251,7 @@ def deepsea_ppo_falls() -> str:
     cells = []
     for n in (8, 10):
         v = x[f"deepsea{n}_gymnax_blines"]
-        fell = int(((v["solved"] == 1) & (v["final_eval_return"] < 0.9)).sum())
+        fell = int(((v["solved"] == 1) & ~at_treasure(v)).sum())
         cells.append(f"{fell} of {int(v['solved'].sum())}")
     return f"of its own solved seeds, {cells[0]} end going left at size 8 and {cells[1]} at size 10"
 
@@ -254,15 +259,15 @@ def deepsea_ppo_falls() -> str:
 def deepsea_hold_study() -> str:
     """results.md: trap_study_deepsea_hold's solved seeds that end at the treasure, against explore's."""
     x, e = trap_study("trap_study_deepsea_hold"), trap_study("trap_study_deepsea")["explore"]
-    end = {v: (x[v]["final_eval_return"] >= 0.9).astype(float) for v in ("explore_lr1e-4", "explore_ent05")}
+    end = {v: at_treasure(x[v]).astype(float) for v in ("explore_lr1e-4", "explore_ent05")}
     solved = {v: int(x[v]["solved"].sum()) for v in end}
     assert all(not (end[v] * (1 - x[v]["solved"])).any() for v in end)  # every seed at the treasure solved first
-    ps = {paired(end[v], (e["final_eval_return"] >= 0.9).astype(float)) for v in end}
+    ps = {paired(end[v], at_treasure(e).astype(float)) for v in end}
     assert len(ps) == 1, ps  # the doc gives one P for both
     return (f"With lr 1e-4 {'all ' if int(end['explore_lr1e-4'].sum()) == solved['explore_lr1e-4'] else ''}"
             f"{solved['explore_lr1e-4']} solved seeds end at the treasure; with entropy 0.05, "
             f"{int(end['explore_ent05'].sum())} of {solved['explore_ent05']}. Against explore's "
-            f"{int((e['final_eval_return'] >= 0.9).sum())} of 16 ending there, P = {ps.pop()} for each")
+            f"{int(at_treasure(e).sum())} of 16 ending there, P = {ps.pop()} for each")
 
 
 def deepsea_found() -> str:
@@ -561,9 +566,9 @@ CLAIMS = [
             paired(trap_study("trap_study_deepsea_confirm")["explore"]["solved"],
                    trap_study("trap_study_deepsea_confirm")["no_search"]["solved"]),
             int((trap_study("trap_study_deepsea_confirm")["explore"]["phase_gbest_return"] >= 1.9).sum()),
-            int((trap_study("trap_study_deepsea_confirm")["explore"]["final_eval_return"] >= 0.9).sum()),
+            int(at_treasure(trap_study("trap_study_deepsea_confirm")["explore"]).sum()),
             int((trap_study("trap_study_deepsea_confirm")["ppo"]["solved"]
-                 * (trap_study("trap_study_deepsea_confirm")["ppo"]["final_eval_return"] < 0.9)).sum())))),
+                 * ~at_treasure(trap_study("trap_study_deepsea_confirm")["ppo"])).sum())))),
     ("trap study, DeepSea: it does not hold", "docs/results.md", deepsea_holds),
     ("trap study, DeepSea: PPO falls too", "docs/results.md", deepsea_ppo_falls),
     *((f"trap study, DeepSea hold: {v}", "docs/results.md",
@@ -610,7 +615,7 @@ CLAIMS = [
             int(trap_study("trap_study_deepsea")["explore"]["solved"].sum()),
             paired(trap_study("trap_study_deepsea")["explore"]["solved"], trap_study("trap_study_deepsea")["ppo"]["solved"]),
             int(trap_study("trap_study_deepsea_confirm")["explore"]["solved"].sum()),
-            int((trap_study("trap_study_deepsea")["explore"]["final_eval_return"] >= 0.9).sum())))),
+            int(at_treasure(trap_study("trap_study_deepsea")["explore"]).sum())))),
     ("population: the swarm keeps moving", "docs/results.md", lambda: (
         f"by a median of {lr_moves('cartpole', 'ahpso')} decades a step under the swarm")),
     ("population: PBT's rule moves less", "docs/results.md", lambda: (
