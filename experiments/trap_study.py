@@ -4,6 +4,7 @@
     python trap_study.py --variants ppo,explore --seeds 4
     python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
     python trap_study.py --task deepsea12 --out trap_study_deepsea   # DeepSea of size 12, ~15 min
+    python trap_study.py --task mc --out trap_study_mc               # MountainCar-v0, ~12 min
 
 Every variant is gymnax-blines' PPO setting (`trap_ppo.py`'s `mcc_gymnax_blines`, PPO's best
 published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env steps:
@@ -55,12 +56,23 @@ size 8), threshold 0.9 (the treasure on more than 90% of episodes), its own vari
   learning rate 1e-4 (the setting's: 5e-4) or its entropy bonus 0.05 (0.01), whether smaller
   steps or more entropy keep the treasure once found (not the published setting).
 
-Per seed: solved (the training return holds 90 for 5 PPO iterations in a row, within 1M real env
+`--task mc`: gymnax MountainCar-v0 (discrete), RL Zoo's PPO setting (`trap_ppo.py`'s `mc_sb3_zoo`:
+it solves 16 of 16 seeds, so the question is the real env steps until -110 holds), its own variants:
+
+- `ppo`; `explore`: one phase after PPO's first iteration of 40 swarm iterations whose particles
+  1.. are fresh actors, the behaviour term on (`swarm.progress_weight=10`: the return, -200 for a
+  seed that never reaches the flag, plus 10 x the furthest position reached, 0 at -1.2 to 1 at the
+  flag), stopped once gbest reaches the flag within -110, the adopted logits x 10
+  (`swarm.adopt_gain=10`), and PPO's next 50 iterations moving the critic only;
+- `no_search`: `explore` stopped at its start evaluation; `explore_unsharpened`: `explore` with the
+  adopted logits as found (`swarm.adopt_gain=1`).
+
+Per seed: solved (the training return holds the task's threshold for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
 (10 episodes), the phase's real env steps, the first phase's gbest return and its move (the
 adopted actor's root-mean-square distance from PPO's, in layer scales: `swarm_move`). The table pairs each variant against `ppo` and
-`explore` against `no_search` on the same seeds (`stats.paired_improvement` on solved; ties count
-half). Writes experiments/results/<out>/: `table.md`, `per_seed.csv`, `curves.csv.gz`, stamped.
+`explore` against `no_search` on the same seeds (`stats.paired_improvement` on solved, and on the
+real env steps to solve, an unsolved seed never; ties count half). Writes experiments/results/<out>/: `table.md`, `per_seed.csv`, `curves.csv.gz`, stamped.
 """
 
 from __future__ import annotations
@@ -113,8 +125,20 @@ DEEPSEA_VARIANTS = {
     "explore_lr1e-4": DEEPSEA_EXPLORE + ["ppo.lr=1e-4"],
     "explore_ent05": DEEPSEA_EXPLORE + ["ppo.ent_coef=0.05"],
 }
+MC_TASK, MC_ZOO = SETTINGS["mc_sb3_zoo"][:2]
+MC_EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
+              "swarm.stop_at_return=-110", "swarm.progress_weight=10", "swarm.adopt_gain=10", "swarm.actor_hold=50"]
+MC_VARIANTS = {
+    "ppo": ["algo=ppo"],
+    "explore": MC_EXPLORE,
+    "no_search": MC_EXPLORE + ["swarm.stop_at_return=-1e9"],
+    "explore_unsharpened": MC_EXPLORE + ["swarm.adopt_gain=1"],
+}
 # --task: (the env, its PPO setting, the variants)
-TASKS = {"mcc": (TASK, BLINES, VARIANTS), "deepsea12": (DEEPSEA_TASK, DEEPSEA_BLINES, DEEPSEA_VARIANTS)}
+TASKS = {"mcc": (TASK, BLINES, VARIANTS), "deepsea12": (DEEPSEA_TASK, DEEPSEA_BLINES, DEEPSEA_VARIANTS),
+         "mc": (MC_TASK, MC_ZOO, MC_VARIANTS)}
+SOURCE = {"mcc": "gymnax-blines' PPO setting", "deepsea12": "gymnax-blines' PPO setting",
+          "mc": "RL Zoo's PPO setting (SB3 defaults for the rest)"}
 EVAL_EVERY = 50  # PPO iterations
 
 
@@ -156,9 +180,9 @@ def paired(a, b) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", default="mcc", choices=list(TASKS), help="mcc: MountainCarContinuous-v0; "
-                        "deepsea12: DeepSea-bsuite of size 12 (its own variants)")
+                        "deepsea12: DeepSea-bsuite of size 12; mc: MountainCar-v0 (each its own variants)")
     parser.add_argument("--variants", default=None, help="comma-separated (default: every one of the task's); "
-                        f"mcc: {', '.join(VARIANTS)}; deepsea12: {', '.join(DEEPSEA_VARIANTS)}")
+                        + "; ".join(f"{t}: {', '.join(v[2])}" for t, v in TASKS.items()))
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--first-seed", type=int, default=0, help="seeds FIRST .. FIRST + seeds - 1 (a confirmation "
                         "on seeds no variant was chosen on)")
@@ -191,24 +215,27 @@ def main() -> None:
 
     first, last = args.first_seed, args.first_seed + seeds - 1
     size = next((o.split("=")[1] for o in base if o.startswith("env_kwargs.size=")), None)
+    steps_score = {n: -np.nan_to_num(num["env_steps_to_solve"], nan=2 * BUDGET) for n, num in per_seed.items()}
     lines = [f"# Escaping the trap: {task}{f' of size {size}' if size else ''}, {seeds} paired seeds ({first}-{last}); "
              "IQM [95% CI]", "",
-             f"gymnax-blines' PPO setting, 1M PPO env steps. Solved: the training return holds "
+             f"{SOURCE[args.task]}, 1M PPO env steps. Solved: the training return holds "
              f"{THRESHOLD[task]:g} for {HOLD} PPO iterations in a row within {BUDGET:,} real env steps (the "
              "phase's counted). P: paired over the seeds, the share where the row solves and the other does "
-             "not (ties half), 95% bootstrap CI; **+** / **-**: the CI above / below 0.5. The phase found it: gbest's "
+             "not (ties half), or where it solves in fewer real env steps (an unsolved seed: never), 95% bootstrap CI; **+** / **-**: the CI above / below 0.5. The phase found it: gbest's "
              f"fitness at or above {THRESHOLD[task]:g} (plus swarm.progress_weight, with the behaviour term: "
              "the fitness is the return plus that weight times the progress).", "",
-             "| variant | overrides | solved | P(solved, vs ppo) | real env steps to solve | final evaluation "
+             "| variant | overrides | solved | P(solved, vs ppo) | P(fewer steps to solve, vs ppo) | real env steps to solve | final evaluation "
              "return | the phase's real env steps | the phase found it | the first adopted actor's "
              "move (layer scales) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name, num in per_seed.items():
-        vs = paired(num["solved"], per_seed["ppo"]["solved"]) if "ppo" in per_seed and name != "ppo" else ""
+        against_ppo = "ppo" in per_seed and name != "ppo"
+        vs = paired(num["solved"], per_seed["ppo"]["solved"]) if against_ppo else ""
+        vs_steps = paired(steps_score[name], steps_score["ppo"]) if against_ppo else ""
         to_solve = num["env_steps_to_solve"][np.isfinite(num["env_steps_to_solve"])]
         hybrid = "algo=ahpso_ppo" in variants[name]
         found = THRESHOLD[task] + progress_weight(variants[name])
-        lines.append(f"| {name} | `{' '.join(variants[name])}` | {int(num['solved'].sum())}/{seeds} | {vs} | "
+        lines.append(f"| {name} | `{' '.join(variants[name])}` | {int(num['solved'].sum())}/{seeds} | {vs} | {vs_steps} | "
                      + (f"{fmt(stats.iqm_ci(to_solve), 0)} ({len(to_solve)} seeds)" if len(to_solve) else "n/a")
                      + f" | {fmt(stats.iqm_ci(num['final_eval_return']), 1)} | "
                      + (f"{fmt(stats.iqm_ci(num['phase_env_steps']), 0)} | "
@@ -218,7 +245,8 @@ def main() -> None:
     if explorers and "no_search" in per_seed:
         lines += ["", "Search against the no-search control (the best start draw adopted, no swarm move), P(the "
                   "row solves, no_search does not):", ""]
-        lines += [f"- {n}: {paired(per_seed[n]['solved'], per_seed['no_search']['solved'])}" for n in explorers]
+        lines += [f"- {n}: {paired(per_seed[n]['solved'], per_seed['no_search']['solved'])}; fewer real env steps to "
+                  f"solve: {paired(steps_score[n], steps_score['no_search'])}" for n in explorers]
     if "explore_40" in per_seed and "swarm_alone" in per_seed:
         lines += ["", "PPO after the search against the search alone, P(explore_40 solves, swarm_alone does not): "
                   + paired(per_seed["explore_40"]["solved"], per_seed["swarm_alone"]["solved"])]
