@@ -4,7 +4,7 @@
     python trap_study.py --variants ppo,explore --seeds 4
     python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
     python trap_study.py --task deepsea12 --out trap_study_deepsea   # DeepSea of size 12, ~15 min
-    python trap_study.py --task mc --out trap_study_mc               # MountainCar-v0, ~12 min
+    python trap_study.py --task mc --out trap_study_mc               # MountainCar-v0, ~10 min
 
 Every variant is gymnax-blines' PPO setting (`trap_ppo.py`'s `mcc_gymnax_blines`, PPO's best
 published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env steps:
@@ -59,7 +59,10 @@ size 8), threshold 0.9 (the treasure on more than 90% of episodes), its own vari
 `--task mc`: gymnax MountainCar-v0 (discrete), RL Zoo's PPO setting (`trap_ppo.py`'s `mc_sb3_zoo`:
 it solves 16 of 16 seeds, so the question is the real env steps until -110 holds), its own variants:
 
-- `ppo`; `explore`: one phase after PPO's first iteration of 40 swarm iterations whose particles
+- `ppo`; `ppo_preserve`: with the observation statistics' updates preserving what the networks
+  compute (`ppo.normalize_obs_preserve=true`, as every exploring variant: a found actor keeps its
+  behaviour while the statistics move), no swarm;
+- `explore`: one phase after PPO's first iteration of 40 swarm iterations whose particles
   1.. are fresh actors, the behaviour term on (`swarm.progress_weight=10`: the return, -200 for a
   seed that never reaches the flag, plus 10 x the furthest position reached, 0 at -1.2 to 1 at the
   flag), stopped once gbest reaches the flag within -110, the adopted logits x 10
@@ -126,10 +129,11 @@ DEEPSEA_VARIANTS = {
     "explore_ent05": DEEPSEA_EXPLORE + ["ppo.ent_coef=0.05"],
 }
 MC_TASK, MC_ZOO = SETTINGS["mc_sb3_zoo"][:2]
-MC_EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
+MC_EXPLORE = ["algo=ahpso_ppo", "ppo.normalize_obs_preserve=true", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
               "swarm.stop_at_return=-110", "swarm.progress_weight=10", "swarm.adopt_gain=10", "swarm.actor_hold=50"]
 MC_VARIANTS = {
     "ppo": ["algo=ppo"],
+    "ppo_preserve": ["algo=ppo", "ppo.normalize_obs_preserve=true"],
     "explore": MC_EXPLORE,
     "no_search": MC_EXPLORE + ["swarm.stop_at_return=-1e9"],
     "explore_unsharpened": MC_EXPLORE + ["swarm.adopt_gain=1"],
