@@ -175,6 +175,9 @@ class SwarmConfig(_OptimiserOptions):
     stop_at_return: Optional[float] = None
     patience: Optional[int] = None
     skip_above: Optional[float] = None
+    # no phase once any PPO iteration's mean training return of the run has reached skip_once_reached (not the
+    # paper; null: off): a task solved once is left to PPO, however its sampled return moves afterwards
+    skip_once_reached: Optional[float] = None
 
     SWEEPABLE: ClassVar[tuple] = ("w_max", "w_min", "c1_max", "c1_min", "c2_min", "c2_max", "sigma", "init_scale",
                                   "v_max", "stagnation_limit", "elite_streak")

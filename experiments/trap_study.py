@@ -26,6 +26,9 @@ published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env step
   iteration: once the training return has not risen more than 1 above its best in 5 returns in a
   row (`swarm.stuck_after=5 swarm.stuck_margin=1`), any cycle, never at or above 90
   (`swarm.skip_above=90`); a phase that finds nothing is followed by another once PPO is stuck again.
+- `explore_stuck_quiet`: `explore_stuck` whose detector stays quiet once the task has been solved:
+  no phase from the cycle where a PPO iteration's training return first reached 90, whatever it
+  does after (`swarm.skip_once_reached=90` in place of `swarm.skip_above=90`).
 - `swarm_alone`: the control with no PPO after the search: `explore_40` whose hold outlasts the
   run (`swarm.actor_hold=10000`), so the actor the phase adopts acts, as adopted (its log-std
   too), for the rest of the run; PPO's iterations only play it (and train the critic). Is the
@@ -108,6 +111,8 @@ VARIANTS = {
     "explore_40": EXPLORE + ["swarm.iterations=40"],
     "explore_stuck": EXPLORE + ["swarm.iterations=40", "swarm.max_phases=null", "swarm.stuck_after=5",
                                 "swarm.stuck_margin=1", "swarm.skip_above=90"],
+    "explore_stuck_quiet": EXPLORE + ["swarm.iterations=40", "swarm.max_phases=null", "swarm.stuck_after=5",
+                                      "swarm.stuck_margin=1", "swarm.skip_once_reached=90"],
     "swarm_alone": EXPLORE + ["swarm.iterations=40", f"swarm.actor_hold={SWARM_ALONE_HOLD}"],
     "explore_layer": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer"],
     "explore_layer_1": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer", "swarm.v_max=1", "swarm.sigma=1"],

@@ -573,6 +573,31 @@ def test_a_phase_runs_only_once_ppos_return_has_been_stuck_for_stuck_after_retur
 
 
 @pytest.mark.slow
+def test_skip_once_reached_runs_no_phase_from_the_first_return_at_it_on():
+    """`swarm.skip_once_reached=R`: a cycle runs its phase exactly while no PPO iteration of the run so
+    far (this cycle's included) has had a mean training return of R or more, recomputed from the
+    returns; and the flag sticks: a state that has reached R skips the phase of a cycle whose own
+    return is far below R (the first cycle's), where a fresh state runs it. One PPO iteration a cycle."""
+    cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.interval=1",
+                              "swarm.skip_once_reached=35"])
+    init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
+    cycle = jax.jit(cycle)
+    state, best, ran = init(jax.random.PRNGKey(4)), -np.inf, []
+    for index in range(9):
+        state, ppo_metrics, phase_metrics = cycle(state, index)
+        best = max(best, float(np.nanmax(np.asarray(ppo_metrics["return_mean"]))))
+        ran.append(int(phase_metrics["env_steps_swarm_phase"]) > 0)
+        assert ran[-1] == (best < 35) == (not bool(state.reached)), (index, best)
+        assert np.isnan(float(phase_metrics["swarm_gain"])) != ran[-1]
+    assert ran[0] and not ran[-1]  # the run reached 35 (a phase before, none after)
+    fresh = init(jax.random.PRNGKey(4))
+    _, first_metrics, ran_fresh = cycle(fresh, 0)
+    assert float(first_metrics["return_mean"][0]) < 35 and int(ran_fresh["env_steps_swarm_phase"]) > 0
+    _, _, sticky = cycle(fresh.replace(reached=jnp.bool_(True)), 0)
+    assert int(sticky["env_steps_swarm_phase"]) == 0 and np.isnan(float(sticky["swarm_gain"]))
+
+
+@pytest.mark.slow
 def test_the_stuck_detector_does_not_count_the_returns_of_held_iterations():
     """With `swarm.actor_hold=2` the two iterations after an adopted actor do not move it, so their
     returns are no evidence that PPO is stuck: the count stays where the phase left it (0) through

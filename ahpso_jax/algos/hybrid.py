@@ -34,7 +34,8 @@ followed by one swarm phase; the trainer scans cycles. A phase:
   better fitness, so the phase adopts what the full phase would have. Budgets,
   all off by default (not the paper): `swarm.stop_at_return` and `swarm.patience` cut
   a phase short, `swarm.skip_above` skips the phase of a cycle whose mean
-  training return is at or above it.
+  training return is at or above it, `swarm.skip_once_reached` every phase
+  from the cycle where a PPO iteration's training return first reached it.
 - the critic learns from the phase (`swarm.critic_update`, section 4: the
   population "update[s] the evaluation network based on empirical data"):
   from `swarm.critic_episodes` fresh episodes of the actor the phase adopts,
@@ -119,6 +120,7 @@ class HybridState:
     reused: Any = None  # swarm.reuse=ppo_batch: the last phase's episodes of the adopted actor (Episodes)
     hold: Any = None  # swarm.actor_hold > 0: PPO iterations left whose steps leave the actor alone (int32)
     stuck: Any = None  # swarm.stuck_after: (best training return, PPO iterations since it rose) (stuck_count)
+    reached: Any = None  # swarm.skip_once_reached: a training return of the run has reached it (bool)
 
 
 @struct.dataclass
@@ -344,7 +346,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         return HybridState(ppo_state, jax.random.fold_in(key, SWARM_KEY_SALT),
                            critic_optimizer.init(ppo_state.params["critic"]),
                            nothing_to_reuse, jnp.int32(0) if s.actor_hold else None,
-                           (jnp.float32(-jnp.inf), jnp.int32(0)) if s.stuck_after else None)
+                           (jnp.float32(-jnp.inf), jnp.int32(0)) if s.stuck_after else None,
+                           jnp.bool_(False) if s.skip_once_reached is not None else None)
 
     def phase(params, critic_opt_state, key, critic_lr, active=True) -> Phase:
         # `active` false: a row whose phase is computed only to be discarded (a skipping seed vmapped
@@ -428,7 +431,9 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         else:
             ppo_state, ppo_metrics = jax.lax.scan(lambda st, _: ppo_iteration(st), state.ppo, None, s.interval)
         swarm_key, k_phase = jax.random.split(state.swarm_key)
-        critic_opt_state, reused, stuck = state.critic_opt_state, state.reused, state.stuck
+        critic_opt_state, reused, stuck, reached = state.critic_opt_state, state.reused, state.stuck, state.reached
+        if s.skip_once_reached is not None:  # held iterations count: the adopted actor's return reached it
+            reached = reached | (ppo_metrics["return_mean"] >= s.skip_once_reached).any()  # NaN: not reached
         if s.stuck_after:  # a held iteration's return is not PPO's progress: not counted (as NaN)
             returns = ppo_metrics["return_mean"]
             stuck = stuck_count(*stuck, jnp.where(held, jnp.nan, returns) if s.actor_hold else returns,
@@ -442,10 +447,10 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                 return result.params, result.critic_opt_state, result.metrics, result.episodes if reuse else None
 
             params = ppo_state.params
-            if s.skip_above is None and s.max_phases is None and s.stuck_after is None:
+            if s.skip_above is None and s.max_phases is None and s.stuck_after is None and reached is None:
                 params, critic_opt_state, phase_metrics, reused = run_phase(params, critic_opt_state)
             else:  # no phase while PPO's own training return is at or above the bar (NaN: none ended: a phase),
-                # after the first max_phases cycles, or while PPO is not stuck
+                # after the first max_phases cycles, while PPO is not stuck, or once the return has reached the bar
                 run_phase, (_, _, shapes, _) = trace_once(run_phase, params, critic_opt_state, jnp.bool_(True))
                 none = {k: jnp.full((), jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0, v.dtype)
                         for k, v in shapes.items()}
@@ -454,6 +459,8 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
                     skip = jnp.nanmean(ppo_metrics["return_mean"]) >= s.skip_above
                 if s.max_phases is not None:
                     skip = skip | (jnp.asarray(index) >= s.max_phases)
+                if reached is not None:
+                    skip = skip | reached
                 if s.stuck_after:
                     skip = skip | (stuck[1] < s.stuck_after)
                     stuck = (stuck[0], jnp.where(skip, stuck[1], 0))  # a phase that runs starts the count again
@@ -468,6 +475,6 @@ def make_hybrid(env: Env, cfg, num_iterations: int, chunk_steps: int | None = No
         else:
             phase_metrics = {k: jnp.float32(jnp.nan) for k in PHASE_METRICS}
             phase_metrics.update({k: jnp.int32(0) for k in STEP_METRICS})
-        return HybridState(ppo_state, swarm_key, critic_opt_state, reused, hold, stuck), ppo_metrics, phase_metrics
+        return HybridState(ppo_state, swarm_key, critic_opt_state, reused, hold, stuck, reached), ppo_metrics, phase_metrics
 
     return init, cycle, phase
