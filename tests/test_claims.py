@@ -270,6 +270,24 @@ def deepsea_hold_study() -> str:
             f"{int(at_treasure(e).sum())} of 16 ending there, P = {ps.pop()} for each")
 
 
+def deepsea_hold_confirmed() -> str:
+    """results.md: on seeds 16-31, the hold variants' solved seeds that end at the treasure, and over
+    all 32 seeds explore_lr1e-4's against explore's and PPO's."""
+    x = trap_study("trap_study_deepsea_hold_confirm")
+    before, after = trap_study("trap_study_deepsea_hold"), trap_study("trap_study_deepsea_confirm")
+    end = {v: int(at_treasure(x[v]).sum()) for v in ("explore_lr1e-4", "explore_ent05")}
+    solved = {v: int(x[v]["solved"].sum()) for v in end}
+    lr = np.concatenate([at_treasure(before["explore_lr1e-4"]), at_treasure(x["explore_lr1e-4"])]).astype(float)
+    explore = np.concatenate([at_treasure(trap_study("trap_study_deepsea")["explore"]),
+                              at_treasure(after["explore"])]).astype(float)
+    ppo = np.concatenate([at_treasure(trap_study("trap_study_deepsea")["ppo"]), at_treasure(after["ppo"])])
+    return (f"With lr 1e-4 again {'every' if end['explore_lr1e-4'] == solved['explore_lr1e-4'] else 'not every'} "
+            f"solved seed, {end['explore_lr1e-4']} of {solved['explore_lr1e-4']}, ends at the treasure; with "
+            f"entropy 0.05, {end['explore_ent05']} of {solved['explore_ent05']}. Over the 32 seeds explore_lr1e-4 "
+            f"ends at the treasure on {int(lr.sum())} (explore on {int(explore.sum())}, PPO on {int(ppo.sum())} of "
+            f"32): against explore, P = {paired(lr, explore)}")
+
+
 def deepsea_found() -> str:
     """results.md: the first phase's gbest holds the treasure (fitness >= 0.9 + the progress weight 1)."""
     x = trap_study("trap_study_deepsea")
@@ -282,10 +300,12 @@ def deepsea_found() -> str:
 
 
 @pytest.mark.parametrize("study, variants", [("trap_study_deepsea_gain", ("ppo", "explore")),
-                                             ("trap_study_deepsea_hold", ("ppo",))])
+                                             ("trap_study_deepsea_hold", ("ppo",)),
+                                             ("trap_study_deepsea_hold_confirm", ("ppo", "explore"))])
 def test_the_later_deepsea_studies_reran_ppo_and_explore_to_the_same_numbers(study, variants):
+    reference = "trap_study_deepsea_confirm" if study == "trap_study_deepsea_hold_confirm" else "trap_study_deepsea"
     for variant in variants:
-        for key, value in trap_study("trap_study_deepsea")[variant].items():
+        for key, value in trap_study(reference)[variant].items():
             np.testing.assert_array_equal(trap_study(study)[variant][key], value, err_msg=f"{study} {variant} {key}")
 
 
@@ -575,6 +595,10 @@ CLAIMS = [
        functools.partial(lambda v: f"| {v} | " + trap_study_row(v, "trap_study_deepsea_hold"), v))
       for v in ("explore_lr1e-4", "explore_ent05")),
     ("trap study, DeepSea hold: who ends at the treasure", "docs/results.md", deepsea_hold_study),
+    *((f"trap study, DeepSea hold confirmed: {v}", "docs/results.md",
+       functools.partial(lambda v: f"| {v}, seeds 16-31 | " + trap_study_row(v, "trap_study_deepsea_hold_confirm"), v))
+      for v in ("explore_lr1e-4", "explore_ent05")),
+    ("trap study, DeepSea hold confirmed: who ends at the treasure", "docs/results.md", deepsea_hold_confirmed),
     ("trap study: the search alone", "docs/results.md", search_alone),
     ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
     ("trap study: when the stuck detector fires", "docs/results.md", stuck_phases),
@@ -588,6 +612,11 @@ CLAIMS = [
         "of B = 100,000")),
     ("trap study on the five tasks: Pendulum-v1's phase", "docs/results.md", lambda: (
         f"the phase takes {phase_steps('swarm_study_explore', 'gymnax/Pendulum-v1', 'explore')} of B = 1M")),
+    ("README: DeepSea held with a smaller learning rate", "README.md", lambda: (
+        "every\nseed it solves ends at the treasure, {} of 32 (PPO: {} of 32;".format(*(
+            int(sum(int(at_treasure(trap_study(st)[v]).sum()) for st in sts))
+            for v, sts in (("explore_lr1e-4", ("trap_study_deepsea_hold", "trap_study_deepsea_hold_confirm")),
+                           ("ppo", ("trap_study_deepsea", "trap_study_deepsea_confirm"))))))),
     ("README: the swarm escapes the trap", "README.md", lambda: "solves MountainCarContinuous-v0 on {} seeds and on {} "
      "fresh ones".format(*(f"{int(trap_study(st)['explore_40']['solved'].sum())} of 16"
                            for st in ("trap_study", "trap_study_confirm")))),
