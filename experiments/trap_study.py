@@ -4,7 +4,7 @@
     python trap_study.py --variants ppo,explore --seeds 4
     python trap_study.py --quick --out DIR                 # tiny budgets, 2 seeds: a smoke run
     python trap_study.py --task deepsea12 --out trap_study_deepsea   # DeepSea of size 12, ~15 min
-    python trap_study.py --task mc --out trap_study_mc               # MountainCar-v0, ~10 min
+    python trap_study.py --task mc --out trap_study_mc               # MountainCar-v0, ~12 min
 
 Every variant is gymnax-blines' PPO setting (`trap_ppo.py`'s `mcc_gymnax_blines`, PPO's best
 published setting this trainer can run: 0 of 16 seeds solve it), 1M PPO env steps:
@@ -62,16 +62,17 @@ size 8), threshold 0.9 (the treasure on more than 90% of episodes), its own vari
 `--task mc`: gymnax MountainCar-v0 (discrete), RL Zoo's PPO setting (`trap_ppo.py`'s `mc_sb3_zoo`:
 it solves 16 of 16 seeds, so the question is the real env steps until -110 holds), its own variants:
 
-- `ppo`; `ppo_preserve`: with the observation statistics' updates preserving what the networks
-  compute (`ppo.normalize_obs_preserve=true`, as every exploring variant: a found actor keeps its
-  behaviour while the statistics move), no swarm;
-- `explore`: one phase after PPO's first iteration of 40 swarm iterations whose particles
+- `ppo`; `explore`: one phase after PPO's first iteration of 40 swarm iterations whose particles
   1.. are fresh actors, the behaviour term on (`swarm.progress_weight=10`: the return, -200 for a
   seed that never reaches the flag, plus 10 x the furthest position reached, 0 at -1.2 to 1 at the
   flag), stopped once gbest reaches the flag within -110, the adopted logits x 10
   (`swarm.adopt_gain=10`), and PPO's next 50 iterations moving the critic only;
 - `no_search`: `explore` stopped at its start evaluation; `explore_unsharpened`: `explore` with the
-  adopted logits as found (`swarm.adopt_gain=1`).
+  adopted logits as found (`swarm.adopt_gain=1`);
+- `ppo_preserve`, `explore_preserve`, `no_search_preserve`: `ppo`, `explore` and `no_search` with
+  the observation statistics' updates preserving what the networks compute
+  (`ppo.normalize_obs_preserve=true`, as the MountainCarContinuous-v0 variants: a found actor
+  keeps its behaviour while the statistics move), no longer RL Zoo's setting.
 
 Per seed: solved (the training return holds the task's threshold for 5 PPO iterations in a row, within 1M real env
 steps, the phase's counted), the real env steps until it holds, the final deterministic return
@@ -134,14 +135,17 @@ DEEPSEA_VARIANTS = {
     "explore_ent05": DEEPSEA_EXPLORE + ["ppo.ent_coef=0.05"],
 }
 MC_TASK, MC_ZOO = SETTINGS["mc_sb3_zoo"][:2]
-MC_EXPLORE = ["algo=ahpso_ppo", "ppo.normalize_obs_preserve=true", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
+MC_EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
               "swarm.stop_at_return=-110", "swarm.progress_weight=10", "swarm.adopt_gain=10", "swarm.actor_hold=50"]
+PRESERVE = "ppo.normalize_obs_preserve=true"
 MC_VARIANTS = {
     "ppo": ["algo=ppo"],
-    "ppo_preserve": ["algo=ppo", "ppo.normalize_obs_preserve=true"],
     "explore": MC_EXPLORE,
     "no_search": MC_EXPLORE + ["swarm.stop_at_return=-1e9"],
     "explore_unsharpened": MC_EXPLORE + ["swarm.adopt_gain=1"],
+    "ppo_preserve": ["algo=ppo", PRESERVE],
+    "explore_preserve": MC_EXPLORE + [PRESERVE],
+    "no_search_preserve": MC_EXPLORE + [PRESERVE, "swarm.stop_at_return=-1e9"],
 }
 # --task: (the env, its PPO setting, the variants)
 TASKS = {"mcc": (TASK, BLINES, VARIANTS), "deepsea12": (DEEPSEA_TASK, DEEPSEA_BLINES, DEEPSEA_VARIANTS),
