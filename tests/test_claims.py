@@ -22,6 +22,7 @@ from ahpso_jax import stats
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
+TRAP_BUDGET = 1_000_000  # trap_study.BUDGET: the real env steps within which a seed must solve
 sys.path.insert(0, str(ROOT / "experiments"))
 from common import read_csv  # noqa: E402
 
@@ -288,6 +289,64 @@ def deepsea_hold_confirmed() -> str:
             f"32): against explore, P = {paired(lr, explore)}")
 
 
+def fewer_steps(x: dict) -> np.ndarray:
+    """A trap-study score where higher is fewer real env steps to solve (an unsolved seed: the lowest)."""
+    return -np.nan_to_num(x["env_steps_to_solve"], nan=2 * TRAP_BUDGET)
+
+
+def mc_row(variant: str) -> str:
+    """A row of results.md's MountainCar-v0 table: solved, P(fewer real env steps to solve) against
+    PPO, the real env steps to solve, the final evaluation return and the phase's real steps."""
+    x, ppo = trap_study("trap_study_mc")[variant], trap_study("trap_study_mc")["ppo"]
+    cells = [f"{int(x['solved'].sum())}/{len(x['solved'])}", "" if variant == "ppo" else paired(fewer_steps(x),
+                                                                                              fewer_steps(ppo))]
+    cells.append("{:,.0f} [{:,.0f}, {:,.0f}]".format(*stats.iqm_ci(x["env_steps_to_solve"])))
+    cells.append("{:,.1f} [{:,.1f}, {:,.1f}]".format(*stats.iqm_ci(x["final_eval_return"])))
+    phase = x["phase_env_steps"]
+    cells.append("{:,.0f} [{:,.0f}, {:,.0f}]".format(*stats.iqm_ci(phase)) if phase.any() else "")
+    return " | ".join(cells) + " |"
+
+
+def mc_found() -> str:
+    """results.md: MountainCar-v0's phase reaches the flag (fitness >= -110 + the weight 10); the best
+    start draw reaches it (a fitness above -200 + 10: the episode ended at the flag)."""
+    x = trap_study("trap_study_mc")
+    found = int((x["explore"]["phase_gbest_return"] >= -100).sum())
+    assert (x["explore_unsharpened"]["phase_gbest_return"] == x["explore"]["phase_gbest_return"]).all()
+    draws = x["no_search"]["phase_gbest_return"]
+    return (f"{found} of 16 seeds; the best of the start draws alone (no_search) reaches the flag on "
+            f"{int((draws > -190).sum())} of 16, within -110 on {int((draws >= -100).sum())}.")
+
+
+def mc_ppo_first_flag() -> str:
+    """results.md: the real env steps by which PPO's training return first rises above -200 (an
+    episode ended at the flag), over the seeds of trap_study_mc's committed curves."""
+    _, rows = read_csv(RESULTS / "trap_study_mc" / "curves.csv.gz")
+    first = {}
+    for r in rows:
+        if r["variant"] == "ppo" and r["return_mean"] and float(r["return_mean"]) > -200:
+            first.setdefault(r["seed"], int(r["env_steps"]))
+    assert len(first) == 16
+    return (f"PPO alone first ends an episode at the flag (a training return above -200) within "
+            f"{min(first.values()):,} to {max(first.values()):,} real env steps on every seed")
+
+
+def mc_readme() -> str:
+    """README: the phase finds the flag, and explore's P(fewer real steps to solve) against PPO does not
+    lie above 0.5."""
+    x = trap_study("trap_study_mc")
+    low = stats.paired_improvement(fewer_steps(x["explore"]), fewer_steps(x["ppo"]))[1]
+    found = int((x["explore"]["phase_gbest_return"] >= -100).sum())
+    return (f"a phase from fresh actors finds the flag on {found} of 16 seeds "
+            + ("without PPO solving any sooner" if low <= 0.5 else "and PPO solves sooner"))
+
+
+def mc_versus() -> str:
+    x = trap_study("trap_study_mc")
+    return (f"P = {paired(fewer_steps(x['explore']), fewer_steps(x['ppo']))}, against no_search "
+            f"{paired(fewer_steps(x['explore']), fewer_steps(x['no_search']))}")
+
+
 def deepsea_found() -> str:
     """results.md: the first phase's gbest holds the treasure (fitness >= 0.9 + the progress weight 1)."""
     x = trap_study("trap_study_deepsea")
@@ -339,6 +398,36 @@ def stuck_costs() -> str:
     return (f"The phases take {steps.min():.1f}M to {steps.max():.1f}M real steps a seed, so {int(s['solved'].sum())} "
             f"of 16 seeds solve within 1M real steps, although every seed ends at the flag (final deterministic "
             f"returns {final.min():.1f} to {final.max():.1f})")
+
+
+def stuck_quiet() -> str:
+    """results.md: explore_stuck_quiet against explore_stuck (trap_study_stuck) on seeds 0-15: the same
+    seeds solved at the same real steps, the phases' real steps a seed, and who ends at the flag."""
+    q, before = trap_study("trap_study_stuck_quiet"), trap_study("trap_study_stuck")
+    for k in trap_study()["ppo"]:
+        np.testing.assert_array_equal(q["ppo"][k], trap_study()["ppo"][k], err_msg=k)
+    a, b = q["explore_stuck_quiet"], before["explore_stuck"]
+    _, rows = read_csv(RESULTS / "trap_study_stuck_quiet" / "curves.csv.gz")
+    seeds = collections.defaultdict(list)
+    for r in rows:
+        if r["variant"] == "explore_stuck_quiet":
+            seeds[int(r["seed"])].append((int(r["iteration"]), float(r["env_steps"]) - int(r["iteration"]) * 512,
+                                          float(r["return_mean"]) if r["return_mean"] else np.nan))
+    for recorded in seeds.values():  # the first return of 90 comes within the last phase's 50 held iterations
+        recorded.sort()
+        first = next(it for it, _, ret in recorded if ret >= 90)
+        phase = max(it for (it, extra), (_, before_extra) in zip(((i, e) for i, e, _ in recorded[1:]),
+                                                                 ((i, e) for i, e, _ in recorded[:-1]))
+                    if extra > before_extra and it <= first)
+        assert 0 < first - phase <= 50, (first, phase)
+    np.testing.assert_array_equal(a["solved"], b["solved"])
+    np.testing.assert_array_equal(a["env_steps_to_solve"], b["env_steps_to_solve"])
+    return (f"It solves the same {int(a['solved'].sum())} seeds at the same real steps, and its phases cost "
+            f"{a['phase_env_steps'].min() / 1e3:,.0f}k to {a['phase_env_steps'].max() / 1e3:,.0f}k real steps a seed "
+            f"instead of {b['phase_env_steps'].min() / 1e6:.1f}M to {b['phase_env_steps'].max() / 1e6:.1f}M; but it "
+            f"ends at the flag (a final deterministic return of 90 or more) on {int((a['final_eval_return'] >= 90).sum())}"
+            f" of 16 seeds against explore_stuck's {int((b['final_eval_return'] >= 90).sum())} (paired P(a higher "
+            f"final return) = {paired(a['final_eval_return'], b['final_eval_return'])})")
 
 
 def stuck_phases() -> str:
@@ -589,6 +678,15 @@ CLAIMS = [
             int(at_treasure(trap_study("trap_study_deepsea_confirm")["explore"]).sum()),
             int((trap_study("trap_study_deepsea_confirm")["ppo"]["solved"]
                  * ~at_treasure(trap_study("trap_study_deepsea_confirm")["ppo"])).sum())))),
+    *((f"trap study, MountainCar-v0: {v}", "docs/results.md",
+       functools.partial(lambda v: f"| {v} | " + mc_row(v), v))
+      for v in ("ppo", "explore", "no_search", "explore_unsharpened")),
+    ("trap study, MountainCar-v0: the phase finds the flag", "docs/results.md", mc_found),
+    ("trap study, MountainCar-v0: not faster", "docs/results.md", mc_versus),
+    ("trap study, MountainCar-v0: PPO finds the flag itself", "docs/results.md", mc_ppo_first_flag),
+    ("trap study, MountainCar-v0: how far the found actor is", "docs/results.md", lambda: (
+        "the adopted actor's move, {:.1f} [{:.1f}, {:.1f}] layer".format(
+            *stats.iqm_ci(trap_study("trap_study_mc")["explore"]["phase_gbest_move"])))),
     ("trap study, DeepSea: it does not hold", "docs/results.md", deepsea_holds),
     ("trap study, DeepSea: PPO falls too", "docs/results.md", deepsea_ppo_falls),
     *((f"trap study, DeepSea hold: {v}", "docs/results.md",
@@ -602,6 +700,7 @@ CLAIMS = [
     ("trap study: the search alone", "docs/results.md", search_alone),
     ("trap study: waiting until PPO is stuck", "docs/results.md", stuck_costs),
     ("trap study: when the stuck detector fires", "docs/results.md", stuck_phases),
+    ("trap study: a detector quiet once solved", "docs/results.md", stuck_quiet),
     *((f"trap study on the five tasks: {task}", "docs/results.md", functools.partial(lambda task, n: (
         f"| {task} ({n}) | " + " | ".join(versus_ppo("swarm_study_explore", task, "explore", f"return_at_{b}B")
                                         for b in ("0.25", "0.5", "1.0")) + " |"), task, n))
@@ -612,6 +711,7 @@ CLAIMS = [
         "of B = 100,000")),
     ("trap study on the five tasks: Pendulum-v1's phase", "docs/results.md", lambda: (
         f"the phase takes {phase_steps('swarm_study_explore', 'gymnax/Pendulum-v1', 'explore')} of B = 1M")),
+    ("README: MountainCar-v0's flag found, no sooner", "README.md", mc_readme),
     ("README: DeepSea held with a smaller learning rate", "README.md", lambda: (
         "every\nseed it solves ends at the treasure, {} of 32 (PPO: {} of 32;".format(*(
             int(sum(int(at_treasure(trap_study(st)[v]).sum()) for st in sts))
