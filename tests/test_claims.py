@@ -331,6 +331,21 @@ def mc_ppo_first_flag() -> str:
             f"{min(first.values()):,} to {max(first.values()):,} real env steps on every seed")
 
 
+def mc_preserve() -> str:
+    """results.md: MountainCar-v0 with ppo.normalize_obs_preserve=true (trap_study_mc_preserve)."""
+    x, zoo = trap_study("trap_study_mc_preserve"), trap_study("trap_study_mc")
+    for k in zoo["ppo"]:
+        np.testing.assert_array_equal(x["ppo"][k], zoo["ppo"][k], err_msg=k)
+    n = {v: int(x[v]["solved"].sum()) for v in ("ppo_preserve", "explore_preserve", "no_search_preserve")}
+    return (f"PPO alone solves {n['ppo_preserve']} of 16 (P(solved) against RL Zoo's PPO "
+            f"{paired(x['ppo_preserve']['solved'], x['ppo']['solved'])}); the phase lifts that to "
+            f"{n['explore_preserve']} of 16 (against ppo_preserve P = "
+            f"{paired(x['explore_preserve']['solved'], x['ppo_preserve']['solved'])}, against no_search_preserve, "
+            f"{n['no_search_preserve']} of 16, P = "
+            f"{paired(x['explore_preserve']['solved'], x['no_search_preserve']['solved'])}), still short of RL Zoo's "
+            f"PPO (P = {paired(x['explore_preserve']['solved'], x['ppo']['solved'])})")
+
+
 def mc_readme() -> str:
     """README: the phase finds the flag, and explore's P(fewer real steps to solve) against PPO does not
     lie above 0.5."""
@@ -684,6 +699,7 @@ CLAIMS = [
     ("trap study, MountainCar-v0: the phase finds the flag", "docs/results.md", mc_found),
     ("trap study, MountainCar-v0: not faster", "docs/results.md", mc_versus),
     ("trap study, MountainCar-v0: PPO finds the flag itself", "docs/results.md", mc_ppo_first_flag),
+    ("trap study, MountainCar-v0: preserving the function", "docs/results.md", mc_preserve),
     ("trap study, MountainCar-v0: how far the found actor is", "docs/results.md", lambda: (
         "the adopted actor's move, {:.1f} [{:.1f}, {:.1f}] layer".format(
             *stats.iqm_ci(trap_study("trap_study_mc")["explore"]["phase_gbest_move"])))),
