@@ -362,6 +362,12 @@ def mc_versus() -> str:
             f"{paired(fewer_steps(x['explore']), fewer_steps(x['no_search']))}")
 
 
+@functools.cache
+def peers() -> dict:
+    """bench_peers.json's medians over the rounds, per program."""
+    return json.loads((RESULTS / "bench_peers.json").read_text())["median"]
+
+
 def deepsea_found() -> str:
     """results.md: the first phase's gbest holds the treasure (fitness >= 0.9 + the progress weight 1)."""
     x = trap_study("trap_study_deepsea")
@@ -736,6 +742,9 @@ CLAIMS = [
     ("README: the swarm escapes the trap", "README.md", lambda: "solves MountainCarContinuous-v0 on {} seeds and on {} "
      "fresh ones".format(*(f"{int(trap_study(st)['explore_40']['solved'].sum())} of 16"
                            for st in ("trap_study", "trap_study_confirm")))),
+    ("bench_peers: ours against the faster peer", "docs/performance.md", lambda: (
+        "Ours is ahead of both on the same work, by {:.2f}x to {:.2f}x".format(*(lambda r: (min(r), max(r)))(
+            [v["train_s"] / peers()["ours"]["train_s"] for k, v in peers().items() if k != "ours"])))),
     ("bench_swarm: the lowest medians", "docs/ahpso.md", lowest_counts),
     ("bench_swarm: 30-D sphere, bounded", "docs/ahpso.md", lambda: (
         f"30-D sphere, bounded: {swarm_bench()['bounded', 'sphere', 30, 'ahpso']:,.0f} against "
