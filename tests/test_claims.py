@@ -742,6 +742,8 @@ CLAIMS = [
     ("README: the swarm escapes the trap", "README.md", lambda: "solves MountainCarContinuous-v0 on {} seeds and on {} "
      "fresh ones".format(*(f"{int(trap_study(st)['explore_40']['solved'].sum())} of 16"
                            for st in ("trap_study", "trap_study_confirm")))),
+    ("README: ours against the faster peer", "README.md", lambda: "ours trains it {:.2f}x faster than the faster, {}".format(
+        *min((v["train_s"] / peers()["ours"]["train_s"], k.split(",")[0]) for k, v in peers().items() if k != "ours"))),
     ("bench_peers: ours against the faster peer", "docs/performance.md", lambda: (
         "Ours is ahead of both on the same work, by {:.2f}x to {:.2f}x".format(*(lambda r: (min(r), max(r)))(
             [v["train_s"] / peers()["ours"]["train_s"] for k, v in peers().items() if k != "ours"])))),
