@@ -368,6 +368,16 @@ def peers() -> dict:
     return json.loads((RESULTS / "bench_peers.json").read_text())["median"]
 
 
+def deepsea_lr_readme() -> str:
+    """README: explore_lr1e-4 over seeds 0-31, every solved seed at the treasure, against PPO's."""
+    lr = [trap_study(st)["explore_lr1e-4"] for st in ("trap_study_deepsea_hold", "trap_study_deepsea_hold_confirm")]
+    ppo = [trap_study(st)["ppo"] for st in ("trap_study_deepsea", "trap_study_deepsea_confirm")]
+    end = sum(int(at_treasure(x).sum()) for x in lr)
+    every = all((at_treasure(x) == (x["solved"] == 1)).all() for x in lr)
+    return (f"{'every' if every else 'not every'} seed it solves ends at the treasure, {end} of 32 (PPO: "
+            f"{sum(int(at_treasure(x).sum()) for x in ppo)} of 32;")
+
+
 def deepsea_found() -> str:
     """results.md: the first phase's gbest holds the treasure (fitness >= 0.9 + the progress weight 1)."""
     x = trap_study("trap_study_deepsea")
@@ -734,11 +744,7 @@ CLAIMS = [
     ("trap study on the five tasks: Pendulum-v1's phase", "docs/results.md", lambda: (
         f"the phase takes {phase_steps('swarm_study_explore', 'gymnax/Pendulum-v1', 'explore')} of B = 1M")),
     ("README: MountainCar-v0's flag found, no sooner", "README.md", mc_readme),
-    ("README: DeepSea held with a smaller learning rate", "README.md", lambda: (
-        "every\nseed it solves ends at the treasure, {} of 32 (PPO: {} of 32;".format(*(
-            int(sum(int(at_treasure(trap_study(st)[v]).sum()) for st in sts))
-            for v, sts in (("explore_lr1e-4", ("trap_study_deepsea_hold", "trap_study_deepsea_hold_confirm")),
-                           ("ppo", ("trap_study_deepsea", "trap_study_deepsea_confirm"))))))),
+    ("README: DeepSea held with a smaller learning rate", "README.md", deepsea_lr_readme),
     ("README: the swarm escapes the trap", "README.md", lambda: "solves MountainCarContinuous-v0 on {} seeds and on {} "
      "fresh ones".format(*(f"{int(trap_study(st)['explore_40']['solved'].sum())} of 16"
                            for st in ("trap_study", "trap_study_confirm")))),
