@@ -21,28 +21,16 @@ ours. Writes experiments/results/bench_peers.{md,json}, stamped.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import statistics
 import subprocess
-from pathlib import Path
 
-from bench_ppo import PUREJAXRL_CARTPOLE, REPEATS, purejaxrl_anchor, time_training
+from bench_ppo import PUREJAXRL_CARTPOLE, REPEATS, purejaxrl_anchor, run_anchor, time_training
 from common import RESULTS, stamp, write_json, write_md
-
-from ahpso_jax import host_devices
-
-HERE = Path(__file__).parent
 
 
 def rejax_anchor(python: str, threads: int | None = None) -> dict:
     """Rejax's PPO on PureJaxRL's work, timed by `rejax_anchor.py` in a subprocess under `python`."""
-    env = {k: v for k, v in os.environ.items() if k not in host_devices.THREADS}
-    if threads is not None:
-        env["PJRT_NPROC"] = str(threads)
-    out = subprocess.run([python, str(HERE / "rejax_anchor.py"), "--repeats", str(REPEATS)], check=True,
-                         capture_output=True, env=env, text=True, timeout=900)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_anchor(python, "rejax_anchor.py", [], threads)
 
 
 def versions(python: str) -> str:

@@ -152,19 +152,24 @@ def shell_time(args: list[str]) -> tuple[float, dict]:
         return wall, json.loads((Path(tmp) / "run" / "summary.json").read_text())
 
 
-def purejaxrl_anchor(folder: str, python: str, seeds: int, threads: int | None = None, num_envs: int = 4) -> dict:
-    """PureJaxRL's own ppo.py, unchanged, timed by `purejaxrl_anchor.py` in a subprocess (its own venv if given).
+def run_anchor(python: str, script: str, args: list[str], threads: int | None = None) -> dict:
+    """An anchor script of this folder (`purejaxrl_anchor.py`, `rejax_anchor.py`) under `python` (its
+    own venv if given), the CPU as the user left it; returns the JSON line it prints last.
 
     `threads`: XLA:CPU's intra-op pool size (`PJRT_NPROC`); None leaves XLA's default, as a user runs it.
     """
-    script = Path(__file__).parent / "purejaxrl_anchor.py"
     env = {k: v for k, v in os.environ.items() if k not in host_devices.THREADS}
     if threads is not None:
         env["PJRT_NPROC"] = str(threads)
-    out = subprocess.run([python, str(script), folder, "--seeds", str(seeds), "--repeats", str(REPEATS),
-                          "--num-envs", str(num_envs)], check=True,
+    out = subprocess.run([python, str(Path(__file__).parent / script), *args, "--repeats", str(REPEATS)], check=True,
                          capture_output=True, env=env, text=True, timeout=900)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def purejaxrl_anchor(folder: str, python: str, seeds: int, threads: int | None = None, num_envs: int = 4) -> dict:
+    """PureJaxRL's own ppo.py, unchanged, timed by `purejaxrl_anchor.py` in a subprocess."""
+    return run_anchor(python, "purejaxrl_anchor.py", [folder, "--seeds", str(seeds), "--num-envs", str(num_envs)],
+                      threads)
 
 
 def main() -> None:

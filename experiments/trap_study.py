@@ -96,7 +96,7 @@ from common import RESULTS, stamp, stamp_lines, write_csv, write_md
 from reproduce import fmt, read_columns, train
 from trap_ppo import HOLD, QUICK, SETTINGS, THRESHOLD, rows_of_curves
 
-TASK, BLINES = SETTINGS["mcc_gymnax_blines"][:2]
+TASK = SETTINGS["mcc_gymnax_blines"][0]
 BUDGET = 1_000_000  # real env steps (PPO's and the phase's) within which a seed must solve
 NORM = ["ppo.normalize_obs=true", "ppo.normalize_obs_preserve=true"]
 EXPLORE = NORM + ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1",
@@ -118,7 +118,6 @@ VARIANTS = {
     "explore_layer": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer"],
     "explore_layer_1": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer", "swarm.v_max=1", "swarm.sigma=1"],
 }
-DEEPSEA_TASK, DEEPSEA_BLINES = SETTINGS["deepsea12_gymnax_blines"][:2]
 DEEPSEA_EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.start_gain=100", "swarm.interval=1",
                    "swarm.max_phases=1", "swarm.iterations=200", "swarm.stop_at_return=0.9", "swarm.progress_weight=1",
                    "swarm.adopt_gain=30", "swarm.actor_hold=50"]
@@ -134,7 +133,6 @@ DEEPSEA_VARIANTS = {
     "explore_lr1e-4": DEEPSEA_EXPLORE + ["ppo.lr=1e-4"],
     "explore_ent05": DEEPSEA_EXPLORE + ["ppo.ent_coef=0.05"],
 }
-MC_TASK, MC_ZOO = SETTINGS["mc_sb3_zoo"][:2]
 MC_EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
               "swarm.stop_at_return=-110", "swarm.progress_weight=10", "swarm.adopt_gain=10", "swarm.actor_hold=50"]
 PRESERVE = "ppo.normalize_obs_preserve=true"
@@ -147,11 +145,9 @@ MC_VARIANTS = {
     "explore_preserve": MC_EXPLORE + [PRESERVE],
     "no_search_preserve": MC_EXPLORE + [PRESERVE, "swarm.stop_at_return=-1e9"],
 }
-# --task: (the env, its PPO setting, the variants)
-TASKS = {"mcc": (TASK, BLINES, VARIANTS), "deepsea12": (DEEPSEA_TASK, DEEPSEA_BLINES, DEEPSEA_VARIANTS),
-         "mc": (MC_TASK, MC_ZOO, MC_VARIANTS)}
-SOURCE = {"mcc": "gymnax-blines' PPO setting", "deepsea12": "gymnax-blines' PPO setting",
-          "mc": "RL Zoo's PPO setting (SB3 defaults for the rest)"}
+# --task: (its PPO setting in trap_ppo.SETTINGS: the env, its overrides, their source; the variants)
+TASKS = {"mcc": ("mcc_gymnax_blines", VARIANTS), "deepsea12": ("deepsea12_gymnax_blines", DEEPSEA_VARIANTS),
+         "mc": ("mc_sb3_zoo", MC_VARIANTS)}
 EVAL_EVERY = 50  # PPO iterations
 
 
@@ -195,14 +191,15 @@ def main() -> None:
     parser.add_argument("--task", default="mcc", choices=list(TASKS), help="mcc: MountainCarContinuous-v0; "
                         "deepsea12: DeepSea-bsuite of size 12; mc: MountainCar-v0 (each its own variants)")
     parser.add_argument("--variants", default=None, help="comma-separated (default: every one of the task's); "
-                        + "; ".join(f"{t}: {', '.join(v[2])}" for t, v in TASKS.items()))
+                        + "; ".join(f"{t}: {', '.join(v)}" for t, (_, v) in TASKS.items()))
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--first-seed", type=int, default=0, help="seeds FIRST .. FIRST + seeds - 1 (a confirmation "
                         "on seeds no variant was chosen on)")
     parser.add_argument("--quick", action="store_true", help="tiny budgets, 2 seeds (a smoke run)")
     parser.add_argument("--out", default="trap_study", help="folder under experiments/results/ (or a path)")
     args = parser.parse_args()
-    task, base, variants = TASKS[args.task]
+    setting, variants = TASKS[args.task]
+    task, base, source = SETTINGS[setting][:3]
     names = args.variants.split(",") if args.variants else list(variants)
     unknown = [n for n in names if n not in variants]
     if unknown:
@@ -231,7 +228,7 @@ def main() -> None:
     steps_score = {n: -np.nan_to_num(num["env_steps_to_solve"], nan=2 * BUDGET) for n, num in per_seed.items()}
     lines = [f"# Escaping the trap: {task}{f' of size {size}' if size else ''}, {seeds} paired seeds ({first}-{last}); "
              "IQM [95% CI]", "",
-             f"{SOURCE[args.task]}, 1M PPO env steps. Solved: the training return holds "
+             f"PPO at {source}, 1M PPO env steps. Solved: the training return holds "
              f"{THRESHOLD[task]:g} for {HOLD} PPO iterations in a row within {BUDGET:,} real env steps (the "
              "phase's counted). P: paired over the seeds, the share where the row solves and the other does "
              "not (ties half), or where it solves in fewer real env steps (an unsolved seed: never), 95% bootstrap CI; **+** / **-**: the CI above / below 0.5. The phase found it: gbest's "
