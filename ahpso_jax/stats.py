@@ -11,11 +11,13 @@ Curves: the IQM and its CI at every point (PPO iteration). rliable's
 bootstrap resamples the seeds of each point independently, so the band is a
 pointwise (marginal) 95% CI, not a band for the whole curve.
 
-Fast: a bootstrap calls its statistic once per replicate, so the IQM and the
-probability of improvement are computed here with NumPy alone, the same
-operations as scipy's `trim_mean` and rliable's Mann-Whitney count without
-scipy's per-call wrappers (~100x faster a call; `tests/test_stats.py` checks
-them bit for bit against scipy and rliable).
+Fast: the IQM and the probability of improvement are computed here with NumPy
+alone, the same operations as scipy's `trim_mean` and rliable's Mann-Whitney
+count without scipy's per-call wrappers (~100x faster a call); and `interval`
+draws rliable's resamples for a block of replicates at once and reduces them
+together, where rliable calls the statistic once a replicate (a 16-seed IQM CI:
+~4 ms against ~340 ms). `tests/test_stats.py` checks all three bit for bit
+against scipy and rliable.
 
 Reproducible: rliable 1.2.0 draws its resamples from NumPy's global RNG
 (`StratifiedBootstrap.update_indices` calls `np.random.choice`) whatever
@@ -49,16 +51,58 @@ def mean(scores) -> np.ndarray:
     return np.mean(np.asarray(scores, float), axis=0)
 
 
-def interval(scores, aggregate=iqm, reps: int = REPS, seed: int = 0):
-    """(aggregate, CI low, CI high) over the seed axis 0 of `scores` ([seeds] or [seeds, points])."""
-    from rliable import library as rly
+CONFIDENCE = 0.95
+_BLOCK = 4_000_000  # resampled values a block of replicates holds at most (32 MB)
 
+
+def interval(scores, aggregate=iqm, reps: int = REPS, seed: int = 0):
+    """(aggregate, CI low, CI high) over the seed axis 0 of `scores` ([seeds] or [seeds, points]).
+
+    rliable's `get_interval_estimates(..., method="percentile")` to the bit, with the replicates
+    computed in blocks instead of one Python call each: rliable's `StratifiedBootstrap` draws each
+    replicate's seed indices with `np.random.choice(n, (n, 1, points))`, which is
+    `np.random.randint(0, n, (n, 1, points))` and takes the same stream drawn for many replicates at
+    once; `aggregate` reduces each replicate over its seed axis as it does there; arch's percentile
+    interval is `np.percentile` of each point's replicates at 100 (1 - size) / 2 and 100 (1 + size) / 2
+    (`tests/test_stats.py` checks every value against rliable's own call).
+    """
     x = np.asarray(scores, float)
-    runs = x.reshape(x.shape[0], 1, -1)  # rliable's (runs, tasks, points): one task
+    n = x.shape[0]
+    flat = x.reshape(n, -1)  # rliable's (runs, tasks, points) with one task
+    points = flat.shape[1]
+    estimates = np.empty((reps, points))
+    block = max(1, _BLOCK // max(1, n * points))
     with _seeded(seed):
-        point, ci = rly.get_interval_estimates({"x": runs}, lambda s: aggregate(s.reshape(s.shape[0], -1)), reps=reps)
+        for start in range(0, reps, block):
+            m = min(block, reps - start)
+            rows = np.random.randint(0, n, size=(m, n, 1, points))[:, :, 0, :]  # [replicate, seed, point]
+            resampled = flat[rows, np.arange(points)]  # [replicate, seed, point]
+            for r in range(m) if aggregate not in _BATCHED else ():
+                estimates[start + r] = aggregate(resampled[r])
+            if aggregate in _BATCHED:
+                estimates[start:start + m] = _BATCHED[aggregate](resampled)
+    alpha = (1.0 - CONFIDENCE) / 2
+    low, high = np.percentile(estimates, [100 * alpha, 100 * (1.0 - alpha)], axis=0)
     shape = x.shape[1:]
-    return point["x"].reshape(shape), ci["x"][0].reshape(shape), ci["x"][1].reshape(shape)
+    return aggregate(flat).reshape(shape), low.reshape(shape), high.reshape(shape)
+
+
+def _iqm_of_replicates(resampled) -> np.ndarray:
+    """`iqm` of each replicate [replicate, seed, point] -> [replicate, point], as `iqm(resampled[r])`
+    computes it (the same partition along the seed axis, the same mean over its middle)."""
+    if np.isnan(resampled).any():
+        return np.stack([iqm(r) for r in resampled])
+    x = np.moveaxis(resampled, 1, -1)
+    low = int(0.25 * x.shape[-1])
+    high = x.shape[-1] - low
+    return np.mean(np.partition(x, (low, high - 1), axis=-1)[..., low:high], axis=-1)
+
+
+def _mean_of_replicates(resampled) -> np.ndarray:
+    return np.mean(resampled, axis=1)
+
+
+_BATCHED = {iqm: _iqm_of_replicates, mean: _mean_of_replicates}
 
 
 def iqm_ci(scores, reps: int = REPS, seed: int = 0):

@@ -101,20 +101,32 @@ def write_csv(path: Path, header: list[str], rows, s: dict) -> None:
         w.writerows(rows)
 
 
+def _open_csv(path: Path):
+    import gzip
+
+    return (gzip.open if str(path).endswith(".gz") else open)(path, "rt", newline="")
+
+
+def _stamp_line(line: str) -> dict | None:
+    import json
+
+    return json.loads(line[len("# stamp: "):]) if line.startswith("# stamp: ") else None
+
+
 def read_csv(path: Path) -> tuple[dict | None, list[dict]]:
     """(stamp or None, rows as dicts) of a CSV written by `write_csv` (or a plain one)."""
     import csv
-    import gzip
-    import json
 
-    opener = gzip.open if str(path).endswith(".gz") else open
-    with opener(path, "rt", newline="") as f:
+    with _open_csv(path) as f:
         lines = f.read().splitlines()
-    s = None
-    if lines and lines[0].startswith("# stamp: "):
-        s = json.loads(lines[0][len("# stamp: "):])
-        lines = lines[1:]
-    return s, list(csv.DictReader(lines))
+    s = _stamp_line(lines[0]) if lines else None
+    return s, list(csv.DictReader(lines[1:] if s is not None else lines))
+
+
+def read_csv_stamp(path: Path) -> dict | None:
+    """The stamp of a CSV written by `write_csv` (None for a plain one), from its first line alone."""
+    with _open_csv(path) as f:
+        return _stamp_line(f.readline().rstrip("\r\n"))
 
 
 def png_metadata(s: dict) -> dict:

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
 TRAP_BUDGET = 1_000_000  # trap_study.BUDGET: the real env steps within which a seed must solve
 sys.path.insert(0, str(ROOT / "experiments"))
-from common import read_csv  # noqa: E402
+from common import read_csv, read_csv_stamp  # noqa: E402
 
 
 def table(path: Path, key: str = "run") -> dict:
@@ -887,7 +887,7 @@ def stamp_of(path: Path):
         first = path.read_text().splitlines()[0]
         return first if first.startswith("> stamp: ") else None
     if path.name.endswith((".csv", ".csv.gz")):
-        return read_csv(path)[0]
+        return read_csv_stamp(path)
     if path.suffix == ".json":
         return json.loads(path.read_text()).get("stamp")
     if path.suffix == ".png":
@@ -903,9 +903,9 @@ def results_files() -> list[Path]:
 
 
 def test_every_results_file_carries_its_stamp():
-    unstamped = [str(p.relative_to(RESULTS)) for p in results_files() if not stamp_of(p)]
+    stamps = {p: stamp_of(p) for p in results_files()}
+    unstamped = [str(p.relative_to(RESULTS)) for p, s in stamps.items() if not s]
     assert not unstamped, f"results files without a stamp: {unstamped}"
-    for p in results_files():
-        s = stamp_of(p)
+    for p, s in stamps.items():
         if isinstance(s, dict):
             assert all(s.get(k) for k in STAMPED), f"{p}: the stamp lacks one of {STAMPED}: {s}"

@@ -31,6 +31,36 @@ def test_iqm_and_the_improvement_are_scipys_and_rliables_to_the_bit():
     assert stats.iqm(draw).tobytes() == trim_mean(draw, 0.25, axis=0).tobytes()
 
 
+def test_the_blocked_bootstrap_is_rliables_own_call_to_the_bit():
+    """`stats.interval` draws and reduces its replicates in blocks; rliable's
+    `get_interval_estimates` (percentile) calls the statistic once a replicate: the same point,
+    low and high, bit for bit, for the IQM and the mean, every seed count from 1 to 20, scalars
+    and curves, ties and integer returns, and blocks cut mid-run."""
+    from rliable import library as rly
+
+    def rliables(scores, aggregate, reps, seed):
+        x = np.asarray(scores, float)
+        with stats._seeded(seed):
+            point, ci = rly.get_interval_estimates({"x": x.reshape(x.shape[0], 1, -1)},
+                                                   lambda s: aggregate(s.reshape(s.shape[0], -1)), reps=reps)
+        return point["x"].reshape(x.shape[1:]), ci["x"][0].reshape(x.shape[1:]), ci["x"][1].reshape(x.shape[1:])
+
+    rng = np.random.default_rng(0)
+    for n in range(1, 21):
+        for shape in ((n,), (n, 7)):
+            for draw in (rng.normal(size=shape), rng.integers(0, 4, size=shape).astype(float)):
+                for aggregate in (stats.iqm, stats.mean):
+                    got, want = stats.interval(draw, aggregate, reps=101, seed=n), rliables(draw, aggregate, 101, n)
+                    assert [np.asarray(v).tobytes() for v in got] == [np.asarray(v).tobytes() for v in want]
+    draw = rng.normal(size=(16, 3))
+    small = stats._BLOCK
+    try:
+        stats._BLOCK = 16 * 3 * 7  # blocks of 7 replicates: the stream continues across blocks
+        assert [v.tobytes() for v in stats.iqm_ci(draw, reps=101)] == [v.tobytes() for v in rliables(draw, stats.iqm, 101, 0)]
+    finally:
+        stats._BLOCK = small
+
+
 @pytest.mark.slow
 def test_ci_brackets_the_iqm_and_is_reproducible():
     rng = np.random.default_rng(0)
