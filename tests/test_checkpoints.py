@@ -110,7 +110,10 @@ def reference(work):
     return get
 
 
-@pytest.mark.parametrize("algo", ["ppo", "ahpso_ppo", "ddpg", "pbt_ppo"])
+# PPO's own carry is resumed by the Ctrl-C test below (a single process, its observation statistics
+# included) and through a kill -9 of two processes (test_distributed.py): each of these three carries
+# more (the swarm's state, the replay buffer, the population)
+@pytest.mark.parametrize("algo", ["ahpso_ppo", "ddpg", "pbt_ppo"])
 @pytest.mark.slow
 def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
     run = work / f"killed-{algo}"

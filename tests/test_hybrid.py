@@ -241,13 +241,15 @@ def test_after_a_phase_the_actor_is_gbest_and_no_worse_than_particle_0():
 
 
 @pytest.mark.parametrize("critic_update", [False, True])
+@pytest.mark.xdist_group("tiny_cycle")
 @pytest.mark.slow
 def test_a_phase_changes_the_actor_and_with_the_update_the_critic_only(critic_update):
     """Optimiser state, env states and PPO's key after a cycle are those of the same cycle without the
-    swarm; so is the critic, bit for bit, when `swarm.critic_update=false`."""
+    swarm; so is the critic, bit for bit, when `swarm.critic_update=false`. With the update, both
+    cycles are test_skip_above's programs (compiled once: the cache)."""
     results = []
     for iterations in (3, 0):
-        cfg = config.load(TINY + ["algo=ahpso_ppo", f"swarm.iterations={iterations}", "max_episode_steps=200",
+        cfg = config.load(TINY + ["algo=ahpso_ppo", f"swarm.iterations={iterations}", "max_episode_steps=100",
                                   f"swarm.critic_update={str(critic_update).lower()}"])
         init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
         state, _, _ = jax.jit(cycle)(init(jax.random.PRNGKey(4)))
