@@ -2,6 +2,7 @@
 
     python experiments/bench_peers.py --purejaxrl SNAPSHOT/purejaxrl --anchor-python VENV/bin/python
     python experiments/bench_peers.py ... --rounds 3    # rounds of the three, interleaved (default 3)
+    python experiments/bench_peers.py ... --split       # where each one's time goes: updates against the rest
 
 The work is PureJaxRL's CartPole PPO (`ppo.py`'s `__main__`: 4 envs x 128 steps, 4 epochs of 4
 minibatches, 5e5 env steps, 2 x 64 tanh actor and critic, one seed). Ours runs it as
@@ -16,6 +17,13 @@ figure is the fastest of 3 runs of the compiled program; the rounds run the prog
 PureJaxRL, Rejax, ...), so a slow spell of the machine falls on all of them. The table gives, per
 program, the median over the rounds of those fastest runs, and the ratio of the faster peer's to
 ours. Writes experiments/results/bench_peers.{md,json}, stamped.
+
+`--split` runs the three on the one-thread pool (ours' and the anchors' with `PJRT_NPROC=1`) at 2, 4
+and 8 update epochs, everything else the same, and fits each program's time per iteration against the
+epochs (as `lab/ppo_time_split.py` does for ours alone): the slope is one epoch of 4 minibatch steps
+(the shuffle, the loss, its gradients, Adam), the intercept the rest of an iteration (the rollout of
+4 x 128 steps, the values, GAE, the metrics). The gap to each peer is then split between the two.
+Writes experiments/results/bench_peers_split.{md,json}, stamped.
 """
 
 from __future__ import annotations
@@ -24,6 +32,8 @@ import argparse
 import statistics
 import subprocess
 
+import numpy as np
+
 from bench_ppo import PUREJAXRL_CARTPOLE, REPEATS, purejaxrl_anchor, run_anchor, time_training
 from common import RESULTS, stamp, write_json, write_md
 
@@ -31,6 +41,64 @@ from common import RESULTS, stamp, write_json, write_md
 def rejax_anchor(python: str, threads: int | None = None) -> dict:
     """Rejax's PPO on PureJaxRL's work, timed by `rejax_anchor.py` in a subprocess under `python`."""
     return run_anchor(python, "rejax_anchor.py", [], threads)
+
+
+SPLIT_EPOCHS = (2, 4, 8)
+ITERATIONS = 976  # PureJaxRL's NUM_UPDATES: 5e5 // (4 envs x 128 steps); Rejax's and ours the same
+
+
+def split(args, anchors: str, st: dict) -> None:
+    """`--split`: each program's ms per iteration at SPLIT_EPOCHS epochs, fitted as epochs x one epoch + the rest."""
+    programs = {
+        "ours": lambda e: time_training(["env=cartpole"] + PUREJAXRL_CARTPOLE + [f"ppo.update_epochs={e}"],
+                                        repeats=REPEATS),
+        "PureJaxRL": lambda e: run_anchor(args.anchor_python, "purejaxrl_anchor.py",
+                                          [args.purejaxrl, "--update-epochs", str(e)], threads=1),
+        "Rejax": lambda e: run_anchor(args.anchor_python, "rejax_anchor.py", ["--epochs", str(e)], threads=1),
+    }
+    rounds = []
+    for r in range(args.rounds):
+        rounds.append({n: {} for n in programs})
+        for e in SPLIT_EPOCHS:
+            for name, run in programs.items():
+                res = run(e)
+                if name == "ours":
+                    assert res["env_steps_per_seed"] == ITERATIONS * 512, res["env_steps_per_seed"]
+                rounds[-1][name][e] = 1e3 * res["train_s"] / ITERATIONS
+                print(f"round {r + 1}: {name}, {e} epochs: {rounds[-1][name][e]:.3f} ms an iteration", flush=True)
+    fits = {}
+    for name in programs:
+        ms = {e: statistics.median(rd[name][e] for rd in rounds) for e in SPLIT_EPOCHS}
+        slope, intercept = np.polyfit(SPLIT_EPOCHS, [ms[e] for e in SPLIT_EPOCHS], 1)
+        fits[name] = {"ms_per_iteration": ms, "ms_per_epoch": float(slope), "ms_rest_of_iteration": float(intercept),
+                      "minibatch_step_us": 1e3 * float(slope) / 4}
+    ours = fits["ours"]
+    lines = [f"# Where each program's time goes: PureJaxRL's CartPole work, 1 seed, one-thread pool, "
+             f"{args.rounds} interleaved rounds", "",
+             f"Anchors' venv: {anchors}. ms per iteration (4 envs x 128 steps; {ITERATIONS} iterations): the median "
+             f"over the rounds of each program's fastest of {REPEATS} runs at 2, 4 and 8 update epochs (4 minibatches "
+             "each), everything else PureJaxRL's; one epoch is the slope of the fit, the rest of an iteration its "
+             "intercept.", "",
+             "| program | 2 epochs | 4 epochs | 8 epochs | one epoch | one minibatch step | rest of an iteration |",
+             "|---|---|---|---|---|---|---|"]
+    for name, f in fits.items():
+        ms = f["ms_per_iteration"]
+        lines.append(f"| {name} | {ms[2]:.3f} | {ms[4]:.3f} | {ms[8]:.3f} | {f['ms_per_epoch']:.3f} ms | "
+                     f"{f['minibatch_step_us']:.0f} us | {f['ms_rest_of_iteration']:.3f} ms |")
+    lines += ["", "At the work's 4 epochs, the gap to ours split between the updates and the rest:", "",
+              "| peer | iteration / ours' | updates (4 epochs) / ours' | rest / ours' | share of the gap in the updates |",
+              "|---|---|---|---|---|"]
+    for name in ("PureJaxRL", "Rejax"):
+        f = fits[name]
+        gap_updates = 4 * (f["ms_per_epoch"] - ours["ms_per_epoch"])
+        gap_rest = f["ms_rest_of_iteration"] - ours["ms_rest_of_iteration"]
+        f["gap_ms"] = {"updates": gap_updates, "rest": gap_rest}
+        lines.append(f"| {name} | {f['ms_per_iteration'][4] / ours['ms_per_iteration'][4]:.2f}x | "
+                     f"{f['ms_per_epoch'] / ours['ms_per_epoch']:.2f}x | "
+                     f"{f['ms_rest_of_iteration'] / ours['ms_rest_of_iteration']:.2f}x | "
+                     f"{100 * gap_updates / (gap_updates + gap_rest):.0f}% |")
+    write_json(RESULTS / "bench_peers_split.json", {"rounds": rounds, "fits": fits, "anchors": anchors}, st)
+    write_md(RESULTS / "bench_peers_split.md", "\n".join(lines) + "\n", st)
 
 
 def versions(python: str) -> str:
@@ -45,8 +113,11 @@ def main() -> None:
     ap.add_argument("--purejaxrl", required=True, help="the purejaxrl/ folder of a PureJaxRL snapshot")
     ap.add_argument("--anchor-python", required=True, help="the interpreter of the anchors' venv")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--split", action="store_true", help="time each at 2, 4 and 8 epochs: updates against the rest")
     args = ap.parse_args()
     st = stamp()
+    if args.split:
+        return split(args, versions(args.anchor_python), st)
     programs = {
         "ours": lambda: time_training(["env=cartpole"] + PUREJAXRL_CARTPOLE, repeats=REPEATS),
         "PureJaxRL": lambda: purejaxrl_anchor(args.purejaxrl, args.anchor_python, 1),

@@ -31,12 +31,14 @@ def main() -> None:
     ap.add_argument("folder", help="the purejaxrl/ folder of a PureJaxRL snapshot (holds ppo.py and wrappers.py)")
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--num-envs", type=int, default=CONFIG["NUM_ENVS"], help="NUM_ENVS (the rest as published)")
+    ap.add_argument("--update-epochs", type=int, default=CONFIG["UPDATE_EPOCHS"],
+                    help="UPDATE_EPOCHS (bench_peers.py --split varies it to split the time)")
     ap.add_argument("--repeats", type=int, default=1, help="runs of the compiled program; the fastest is reported")
     args = ap.parse_args()
     sys.path.insert(0, args.folder)
     from ppo import make_train  # noqa: E402  (PureJaxRL's, from the snapshot)
 
-    train = make_train(dict(CONFIG, NUM_ENVS=args.num_envs))
+    train = make_train(dict(CONFIG, NUM_ENVS=args.num_envs, UPDATE_EPOCHS=args.update_epochs))
     fn = jax.jit(train) if args.seeds == 1 else jax.jit(jax.vmap(train))
     rng = jax.random.PRNGKey(30)
     keys = rng if args.seeds == 1 else jax.random.split(rng, args.seeds)

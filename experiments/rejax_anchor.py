@@ -34,11 +34,13 @@ CONFIG = {"env": "CartPole-v1", "num_envs": 4, "num_steps": 128, "num_epochs": 4
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=1, help="runs of the compiled program; the fastest is reported")
+    ap.add_argument("--epochs", type=int, default=CONFIG["num_epochs"],
+                    help="num_epochs (bench_peers.py --split varies it to split the time)")
     args = ap.parse_args()
     import rejax
     from rejax.evaluate import evaluate
 
-    algo = rejax.PPO.create(**CONFIG)
+    algo = rejax.PPO.create(**dict(CONFIG, num_epochs=args.epochs))
     algo = algo.replace(eval_callback=lambda algo, ts, rng: jax.numpy.zeros(()))  # the timed program trains only
     key = jax.random.PRNGKey(30)
     t0 = time.perf_counter()
