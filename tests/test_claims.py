@@ -368,6 +368,30 @@ def peers() -> dict:
     return json.loads((RESULTS / "bench_peers.json").read_text())["median"]
 
 
+def peer_split() -> str:
+    """performance.md: bench_peers --split's epoch and rest costs, and what 1.5x Rejax would need."""
+    f = json.loads((RESULTS / "bench_peers_split.json").read_text())["fits"]
+    ours, pj, rj = f["ours"], f["PureJaxRL"], f["Rejax"]
+    gap = {n: (4 * (x["ms_per_epoch"] - ours["ms_per_epoch"]), x["ms_rest_of_iteration"] - ours["ms_rest_of_iteration"])
+           for n, x in (("pj", pj), ("rj", rj))}
+    need = (rj["ms_per_iteration"]["4"] / 1.5 - ours["ms_rest_of_iteration"]) / 4
+    level = (f"{100 * (rj['ms_per_epoch'] / ours['ms_per_epoch'] - 1):.0f}-"
+             f"{100 * (pj['ms_per_epoch'] / ours['ms_per_epoch'] - 1):.0f}%")
+    return (f"An epoch of updates costs ours {ours['ms_per_epoch']:.3f} ms, PureJaxRL {pj['ms_per_epoch']:.3f} ms and "
+            f"Rejax {rj['ms_per_epoch']:.3f} ms: level within {level}. The rest of an iteration costs ours "
+            f"{ours['ms_rest_of_iteration']:.3f} ms against {pj['ms_rest_of_iteration']:.3f} ms and "
+            f"{rj['ms_rest_of_iteration']:.3f} ms: {pj['ms_rest_of_iteration'] / ours['ms_rest_of_iteration']:.2f}x and "
+            f"{rj['ms_rest_of_iteration'] / ours['ms_rest_of_iteration']:.2f}x. So about four fifths of the lead "
+            f"({100 * gap['pj'][1] / sum(gap['pj']):.0f}% against PureJaxRL, {100 * gap['rj'][1] / sum(gap['rj']):.0f}% "
+            f"against Rejax) is the rollout: the env state crossing steps packed and the few-rows actor on "
+            f"`pairwise_dot` (below). The updates, {100 * 4 * ours['ms_per_epoch'] / ours['ms_per_iteration']['4']:.0f}% "
+            f"of our iteration at 4 epochs, run within {level} of the peers' plain XLA (on the AVX-512 machine the "
+            f"weight gradients as YNNPACK dots alone took our update step from 108 to 94 us, below). 1.5x Rejax's "
+            f"{rj['ms_per_iteration']['4']:.3f} ms is {rj['ms_per_iteration']['4'] / 1.5:.3f} ms an iteration; with the "
+            f"rest at {ours['ms_rest_of_iteration']:.3f} ms that leaves {need:.3f} ms an epoch, a minibatch step of "
+            f"{need * 250:.0f} us against our {ours['minibatch_step_us']:.0f} us.")
+
+
 def deepsea_lr_readme() -> str:
     """README: explore_lr1e-4 over seeds 0-31, every solved seed at the treasure, against PPO's."""
     lr = [trap_study(st)["explore_lr1e-4"] for st in ("trap_study_deepsea_hold", "trap_study_deepsea_hold_confirm")]
@@ -753,6 +777,7 @@ CLAIMS = [
     ("bench_peers: ours against the faster peer", "docs/performance.md", lambda: (
         "Ours is ahead of both on the same work, by {:.2f}x to {:.2f}x".format(*(lambda r: (min(r), max(r)))(
             [v["train_s"] / peers()["ours"]["train_s"] for k, v in peers().items() if k != "ours"])))),
+    ("bench_peers --split: where the gap is", "docs/performance.md", peer_split),
     ("bench_swarm: the lowest medians", "docs/ahpso.md", lowest_counts),
     ("bench_swarm: 30-D sphere, bounded", "docs/ahpso.md", lambda: (
         f"30-D sphere, bounded: {swarm_bench()['bounded', 'sphere', 30, 'ahpso']:,.0f} against "
