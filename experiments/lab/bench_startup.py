@@ -13,6 +13,13 @@
 
 Writes `results/bench_startup.md` (other overrides than the default: `bench_startup_<overrides>.md`,
 e.g. `bench_startup_algo-ppo.md`).
+
+    python experiments/lab/bench_startup.py --parts [key=value ...]
+
+3. Where the chunk program's compile goes: (2) for the config as given and with the swarm's parts
+   taken away one at a time (`swarm.critic_update=false`: no critic episodes or steps; and
+   `swarm.iterations=0`: no phase, PPO's segments and the periodic evaluation alone), each in a
+   child process, `--runs` rounds interleaved, medians. Writes `results/bench_startup_parts.md`.
 """
 
 from __future__ import annotations
@@ -79,12 +86,51 @@ def profile(overrides: list[str]) -> list[tuple[str, float, float]]:
     return rows
 
 
+PARTS = {"the main job": [], "no critic episodes or steps": ["swarm.critic_update=false"],
+         "no phase (PPO and the periodic evaluation)": ["swarm.iterations=0"]}
+
+
+def parts(overrides: list[str], runs: int, s: dict) -> None:
+    """(3): the programs of the config and of its PARTS variants, each profiled in a child process."""
+    import jax
+
+    times = {name: [] for name in PARTS}
+    for _ in range(runs):
+        for name, extra in PARTS.items():
+            out = subprocess.run([sys.executable, __file__, "--profile-only", *overrides, *extra], check=True,
+                                 capture_output=True, text=True, timeout=1800)
+            times[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            print(name, times[name][-1], flush=True)
+    programs = [p for p, _, _ in times["the main job"][0]]
+    command = " ".join(["python experiments/lab/bench_startup.py --parts", f"--runs {runs}"] + overrides)
+    lines = [f"# Where the chunk program's compile goes: `{' '.join(overrides)}`", "",
+             f"`{command}`; jax {jax.__version__}, {datetime.date.today().isoformat()}. Each variant's programs "
+             f"traced, lowered and compiled in a child process with no cache, {runs} rounds interleaved; medians "
+             "(trace + lower s / compile s).", "",
+             "| variant | " + " | ".join(programs) + " |", "|---|" + "---|" * len(programs)]
+    for name in PARTS:
+        cells = []
+        for i in range(len(programs)):
+            lower = statistics.median(r[i][1] for r in times[name])
+            comp = statistics.median(r[i][2] for r in times[name])
+            cells.append(f"{lower:.1f} / {comp:.1f}")
+        lines.append(f"| {name} ({' '.join(PARTS[name]) or 'as given'}) | " + " | ".join(cells) + " |")
+    write_md(RESULTS / "bench_startup_parts.md", "\n".join(lines) + "\n", s)
+
+
 def main() -> None:
     s = stamp()  # the code as it is when the run starts
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--parts", action="store_true", help="(3): where the chunk program's compile goes")
+    parser.add_argument("--profile-only", action="store_true", help=argparse.SUPPRESS)  # (3)'s child
     parser.add_argument("overrides", nargs="*", default=["env=inverted_pendulum"])
     opts = parser.parse_args()
+    if opts.profile_only:
+        print(json.dumps(profile(opts.overrides)))
+        return
+    if opts.parts:
+        return parts(opts.overrides, opts.runs, s)
     results = {"first run (empty cache)": [], "second run (cached)": [], "compile_cache=false": []}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
