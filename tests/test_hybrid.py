@@ -63,6 +63,9 @@ def phase_keys(key):
 
 
 LR = 1e-3  # the critic's learning rate handed to `phase` in these tests
+# for the tests whose checks read no critic: its episodes and steps are ~40% of a tiny cycle's
+# compile (the critic's own tests keep them)
+NO_CRITIC_STEPS = "swarm.critic_update=false"
 
 
 @pytest.mark.xdist_group("ppo_run")
@@ -406,13 +409,13 @@ def test_verified_acceptance_adopts_gbest_only_if_better_on_fresh_episodes():
 
 @pytest.mark.slow
 def test_plain_pso_method_runs_under_the_same_schedule():
-    cfg, env, init, phase = make_phase(["swarm.method=pso"])
+    cfg, env, init, phase = make_phase(["swarm.method=pso", "swarm.critic_update=false"])
     assert isinstance(hybrid.swarm_config(cfg.swarm), hybrid.swarm.PSOConfig)
     state = init(jax.random.PRNGKey(0))
     result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
     assert result.history["gbest_fitness"].shape == (cfg.swarm.iterations + 1,)
     assert int(result.metrics["swarm_mutations"]) == 0  # plain PSO has no mutation
-    _, _, _, ahpso_phase = make_phase([])
+    _, _, _, ahpso_phase = make_phase(["swarm.critic_update=false"])
     other = jax.jit(ahpso_phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
     assert not np.array_equal(result.swarm.positions, other.swarm.positions)
 
@@ -560,7 +563,7 @@ def test_a_phase_runs_only_once_ppos_return_has_been_stuck_for_stuck_after_retur
     most 4 returns after its first, the third at most 5 since the phase)."""
     for k, want in ((6, [False, True, False]),):
         cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.stuck_margin=1000",
-                                  f"swarm.stuck_after={k}"])
+                                  f"swarm.stuck_after={k}", NO_CRITIC_STEPS])
         init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 15)
         cycle = jax.jit(cycle)
         state, best, since, ran = init(jax.random.PRNGKey(4)), -np.inf, 0, []
@@ -581,7 +584,7 @@ def test_skip_once_reached_runs_no_phase_from_the_first_return_at_it_on():
     returns; and the flag sticks: a state that has reached R skips the phase of a cycle whose own
     return is far below R (the first cycle's), where a fresh state runs it. One PPO iteration a cycle."""
     cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.interval=1",
-                              "swarm.skip_once_reached=35"])
+                              "swarm.skip_once_reached=35", NO_CRITIC_STEPS])
     init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
     cycle = jax.jit(cycle)
     state, best, ran = init(jax.random.PRNGKey(4)), -np.inf, []
@@ -607,7 +610,7 @@ def test_the_stuck_detector_does_not_count_the_returns_of_held_iterations():
     1000: a phase runs in the second cycle (the first return only sets the best), adopts an actor
     other than PPO's, and the next runs in the fifth (counted, each of cycles 3 and 4 would run one)."""
     cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.interval=1", "swarm.actor_hold=2",
-                              "swarm.stuck_after=1", "swarm.stuck_margin=1000"])
+                              "swarm.stuck_after=1", "swarm.stuck_margin=1000", NO_CRITIC_STEPS])
     init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 10)
     cycle = jax.jit(cycle)
     state, ran, holds, returns = init(jax.random.PRNGKey(4)), [], [], []
@@ -639,7 +642,7 @@ def test_vmapped_rows_computing_a_phase_only_where_one_runs_it_get_each_their_ow
     """The hybrid's skip under the trainer's vmap (the phase computed where any row runs it, then
     each row's own branch) gives every row bit for bit what the plain vmap (both branches for every
     row, selected) gives: three cycles of two seeds whose stuck detectors fire on their own returns."""
-    cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.stuck_after=3"])
+    cfg = config.load(TINY + ["algo=ahpso_ppo", "max_episode_steps=100", "swarm.stuck_after=3", NO_CRITIC_STEPS])
     init, cycle, _ = hybrid.make_hybrid(training.make_env(cfg), cfg, 15)
     keys = jax.random.split(jax.random.PRNGKey(7), 2)
 
@@ -678,7 +681,7 @@ def test_log_std_and_observation_statistics_are_left_out_of_the_particle_and_see
     stay PPO's, and its fitness episodes normalise the observations with the PPO actor's statistics
     (a particle 0 that ignored them would score differently from the PPO actor on the same starts)."""
     cfg, env, init, phase = make_phase(["env=gymnax/Pendulum-v1", "max_episode_steps=150", "ppo.normalize_obs=true",
-                                        "ppo.num_minibatches=4"])
+                                        "ppo.num_minibatches=4", NO_CRITIC_STEPS])
     state = init(jax.random.PRNGKey(0))
     inner = dict(state.ppo.params["actor"]["params"])
     inner.update(obs_mean=jnp.full_like(inner["obs_mean"], 0.5), obs_var=jnp.full_like(inner["obs_var"], 0.01),
