@@ -23,10 +23,9 @@ pytestmark = pytest.mark.xdist_group("checkpoints")  # one worker: the tests sha
 TIMEOUT = 300
 # two seeds (sharded over the two host devices), a checkpoint every few segments, many chunks
 RUNS = {
-    # ppo's runs normalise observations: the running statistics are resumed exactly too
-    "ppo": ["algo=ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=5", "ppo.normalize_obs=true"],
+    # the hybrid's runs normalise observations: PPO's running statistics are resumed exactly too
     "ahpso_ppo": ["algo=ahpso_ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=2",
-                  "swarm.iterations=5"],
+                  "swarm.iterations=5", "ppo.normalize_obs=true"],
     "ddpg": ["algo=ddpg", "env=cartpole", "total_timesteps=40960", "checkpoint_every=10"],
     "pbt_ppo": ["algo=pbt_ppo", "env=cartpole", "total_timesteps=40960", "checkpoint_every=2", "population.size=4",
                 "population.interval=2"],
@@ -110,9 +109,8 @@ def reference(work):
     return get
 
 
-# PPO's own carry is resumed by the Ctrl-C test below (a single process, its observation statistics
-# included) and through a kill -9 of two processes (test_distributed.py): each of these three carries
-# more (the swarm's state, the replay buffer, the population)
+# PPO's state is each of these carries' core (the hybrid's, with its observation statistics; the
+# population's members): PPO alone is killed and resumed over two processes in test_distributed.py
 @pytest.mark.parametrize("algo", ["ahpso_ppo", "ddpg", "pbt_ppo"])
 @pytest.mark.slow
 def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
@@ -152,8 +150,8 @@ def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
 @pytest.mark.slow
 def test_ctrl_c_stops_after_a_chunk_and_a_corrupt_checkpoint_falls_back(work, reference):
     run = work / "interrupted"
-    reference.start("ppo")
-    proc = launch(args_of("ppo") + [f"run_dir={run.name}"], cwd=work)
+    reference.start("ahpso_ppo")  # the kill -9 test's uninterrupted run: made once
+    proc = launch(args_of("ahpso_ppo") + [f"run_dir={run.name}"], cwd=work)
     wait_for_checkpoints(proc, run, 2)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=TIMEOUT)
@@ -186,7 +184,7 @@ def test_ctrl_c_stops_after_a_chunk_and_a_corrupt_checkpoint_falls_back(work, re
     assert len(warning) == 1 and str(victim.relative_to(work)) in warning[0] and "truncated" in warning[0]
     assert f"resuming {run.name} at segment {saved[0]} of" in result.stderr
     assert (run / "checkpoints.rejected" / str(saved[-1])).is_dir()
-    assert_same_result(run, reference("ppo"))
+    assert_same_result(run, reference("ahpso_ppo"))
 
 
 @pytest.mark.slow

@@ -13,7 +13,7 @@ TINY = ["algo=ppo", "env=cartpole", "total_timesteps=2048", "ppo.num_envs=16", "
 
 
 @pytest.mark.slow
-def test_tiny_run_writes_every_file(cli, tmp_path):
+def test_tiny_run_writes_every_file(cli, tmp_path, capsys):
     result = cli(*TINY, "run_dir=out")
     assert result.returncode == 0, result.stderr
     run = tmp_path / "out"
@@ -67,9 +67,11 @@ def test_tiny_run_writes_every_file(cli, tmp_path):
     assert lines[1] == f"  seed 0: {returns[0].mean():.1f} +- {returns[0].std():.1f}"  # evaluate_run's numbers
     assert lines[-1].startswith("rendered seed 0's episode")
     assert Image.open(tmp_path / "ep.gif").n_frames > 1
-    bad = subprocess.run([sys.executable, "-m", "ahpso_jax.evaluate", "run_dir=out", "episode=3"], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=300)
-    assert bad.returncode == 2 and bad.stderr.startswith("error: unknown key 'episode'; valid: run_dir, episodes")
+    from ahpso_jax import evaluate  # a bad key: the entry point's exit status and one line (in this process)
+
+    capsys.readouterr()
+    assert evaluate.main([f"run_dir={tmp_path / 'out'}", "episode=3"]) == 2
+    assert capsys.readouterr().err.startswith("error: unknown key 'episode'; valid: run_dir, episodes")
 
 
 @pytest.mark.parametrize("args, message", [
