@@ -24,13 +24,25 @@ epochs (as `lab/ppo_time_split.py` does for ours alone): the slope is one epoch 
 (the shuffle, the loss, its gradients, Adam), the intercept the rest of an iteration (the rollout of
 4 x 128 steps, the values, GAE, the metrics). The gap to each peer is then split between the two.
 Writes experiments/results/bench_peers_split.{md,json}, stamped.
+
+`--ops` profiles one run of each of the three (one-thread pool, OPS_ITERATIONS iterations of the same
+work) with XLA:CPU's per-thunk trace events on (`--xla_cpu_enable_xprof_traceme`, which adds a
+little to every thunk), and sums each operation's own time (its children's taken out) by its name
+in the compiled program, less the trailing `.N`: the work operation by operation, per iteration.
+Writes experiments/results/bench_peers_ops.{md,json}, stamped.
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
+import json
+import re
 import statistics
 import subprocess
+import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -101,6 +113,101 @@ def split(args, anchors: str, st: dict) -> None:
     write_md(RESULTS / "bench_peers_split.md", "\n".join(lines) + "\n", st)
 
 
+OPS_ITERATIONS = 20  # a short run of the same work: a trace of the full one holds millions of events
+TRACEME = "--xla_cpu_enable_xprof_traceme=true"
+
+
+def _trace_ours(folder: str) -> None:
+    """`--ops`'s child for ours: PureJaxRL's work at OPS_ITERATIONS iterations on the one-thread pool
+    (as the CLI runs one seed), compiled, run once, then run once more under the profiler."""
+    import jax
+
+    from ahpso_jax import config, host_devices, training
+
+    cfg = config.load(["algo=ppo", "env=cartpole"] + PUREJAXRL_CARTPOLE +
+                      [f"total_timesteps={OPS_ITERATIONS * 512}", "progress=false"])
+    host_devices.split_cpu(1)
+    trainer = training.make_train(cfg)
+    keys = training.seed_keys(cfg)
+    compiled = jax.jit(trainer.train).lower(keys).compile(training.compiler_options())
+    jax.block_until_ready(compiled(keys))
+    jax.profiler.start_trace(folder, create_perfetto_trace=True)
+    jax.block_until_ready(compiled(keys))
+    jax.profiler.stop_trace()
+
+
+def op_times(folder: Path) -> dict[str, list[float]]:
+    """{operation name less its `.N`: [launches, own microseconds]} summed over a Perfetto trace's thunk events.
+
+    A thunk's own time is its duration less its children's (a while loop's body runs inside it);
+    the runtime's and Python's events (names with `::`, `$`, spaces or `end: `) are nesting only."""
+    (path,) = folder.rglob("perfetto_trace.json.gz")
+    events = [e for e in json.load(gzip.open(path))["traceEvents"] if e.get("ph") == "X" and "dur" in e]
+    own: dict[str, list[float]] = {}
+    by_thread: dict = {}
+    for e in events:
+        by_thread.setdefault((e["pid"], e["tid"]), []).append(e)
+    for evs in by_thread.values():
+        evs.sort(key=lambda e: (e["ts"], -e["dur"]))
+        stack: list = []  # [event, time of its children]
+        for e in evs + [None]:
+            while stack and (e is None or e["ts"] >= stack[-1][0]["ts"] + stack[-1][0]["dur"]):
+                done, children = stack.pop()
+                name = done["name"]
+                if not re.search(r"::|\$|\s|^end:", name):
+                    stem = re.sub(r"\.\d+$", "", name)
+                    count, us = own.get(stem, [0, 0.0])
+                    own[stem] = [count + 1, us + done["dur"] - children]
+                if stack:
+                    stack[-1][1] += done["dur"]
+            if e is not None:
+                stack.append([e, 0.0])
+    return own
+
+
+def ops(args, anchors: str, st: dict) -> None:
+    """`--ops`: each program's own time per operation name, per iteration."""
+    runs = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("ours", "PureJaxRL", "Rejax"):
+            folder = Path(tmp) / name
+            if name == "ours":
+                env = dict(__import__("os").environ)
+                env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {TRACEME}".strip()
+                subprocess.run([sys.executable, __file__, "--trace-ours", str(folder)], check=True,
+                               capture_output=True, text=True, timeout=900, env=env)
+            else:
+                script = "purejaxrl_anchor.py" if name == "PureJaxRL" else "rejax_anchor.py"
+                extra = [args.purejaxrl] if name == "PureJaxRL" else []
+                run_anchor(args.anchor_python, script, extra + ["--iterations", str(OPS_ITERATIONS), "--trace",
+                                                                str(folder)], threads=1, xla_flags=TRACEME)
+            runs[name] = {k: [c / OPS_ITERATIONS, us / OPS_ITERATIONS] for k, (c, us) in op_times(folder).items()}
+            print(name, f"{sum(c for c, _ in runs[name].values()):.0f} thunks an iteration", flush=True)
+
+    def per(name, k, i):
+        return runs[name].get(k, [0.0, 0.0])[i]
+
+    names = sorted({k for r in runs.values() for k in r}, key=lambda k: -max(per(n, k, 0) for n in runs))
+    top = [k for k in names if max(per(n, k, 0) for n in runs) >= 20]
+    lines = [f"# Operation by operation: PureJaxRL's CartPole work, 1 seed, one-thread pool, {OPS_ITERATIONS} "
+             "iterations profiled", "",
+             f"Anchors' venv: {anchors}. Each program's compiled operations (XLA:CPU's thunks, named as in the "
+             "compiled program less their `.N`: `ynn_fusion` a YNNPACK dot with what XLA fused into it, `dot` one of "
+             "Eigen's, `copy` a buffer copy, `while` a loop's own bookkeeping, the rest XLA's fused kernels), from one "
+             f"profiled run with `{TRACEME}`: launches per iteration, and (in brackets) their own time per iteration "
+             "in us. The trace events cost a few us a launch, so a profiled run takes ~5-15x an unprofiled one and "
+             "the times count launches more than work: read the launches. Operations launched at least 20 times an "
+             "iteration in some program:", "",
+             "| operation | ours | PureJaxRL | Rejax |", "|---|---|---|---|"]
+    for k in top:
+        lines.append(f"| `{k}` | " + " | ".join(f"{per(n, k, 0):.0f} ({per(n, k, 1):.0f})" for n in runs) + " |")
+    lines.append("| all operations | " + " | ".join(
+        f"{sum(c for c, _ in r.values()):.0f} ({sum(u for _, u in r.values()):.0f})" for r in runs.values()) + " |")
+    write_json(RESULTS / "bench_peers_ops.json", {"launches_and_us_per_iteration": runs, "anchors": anchors,
+                                                   "iterations": OPS_ITERATIONS}, st)
+    write_md(RESULTS / "bench_peers_ops.md", "\n".join(lines) + "\n", st)
+
+
 def versions(python: str) -> str:
     """The anchor venv's versions of what the anchors run on."""
     code = ("import importlib.metadata as m; print(', '.join(f'{p} {m.version(p)}' for p in "
@@ -109,15 +216,20 @@ def versions(python: str) -> str:
 
 
 def main() -> None:
+    if len(sys.argv) == 3 and sys.argv[1] == "--trace-ours":  # --ops's child for ours: its trace folder
+        return _trace_ours(sys.argv[2])
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--purejaxrl", required=True, help="the purejaxrl/ folder of a PureJaxRL snapshot")
     ap.add_argument("--anchor-python", required=True, help="the interpreter of the anchors' venv")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--split", action="store_true", help="time each at 2, 4 and 8 epochs: updates against the rest")
+    ap.add_argument("--ops", action="store_true", help="profile each: its time operation by operation")
     args = ap.parse_args()
     st = stamp()
     if args.split:
         return split(args, versions(args.anchor_python), st)
+    if args.ops:
+        return ops(args, versions(args.anchor_python), st)
     programs = {
         "ours": lambda: time_training(["env=cartpole"] + PUREJAXRL_CARTPOLE, repeats=REPEATS),
         "PureJaxRL": lambda: purejaxrl_anchor(args.purejaxrl, args.anchor_python, 1),

@@ -152,15 +152,18 @@ def shell_time(args: list[str]) -> tuple[float, dict]:
         return wall, json.loads((Path(tmp) / "run" / "summary.json").read_text())
 
 
-def run_anchor(python: str, script: str, args: list[str], threads: int | None = None) -> dict:
+def run_anchor(python: str, script: str, args: list[str], threads: int | None = None, xla_flags: str = "") -> dict:
     """An anchor script of this folder (`purejaxrl_anchor.py`, `rejax_anchor.py`) under `python` (its
     own venv if given), the CPU as the user left it; returns the JSON line it prints last.
 
     `threads`: XLA:CPU's intra-op pool size (`PJRT_NPROC`); None leaves XLA's default, as a user runs it.
+    `xla_flags`: added to the user's XLA_FLAGS (bench_peers.py --ops: per-thunk trace events).
     """
     env = {k: v for k, v in os.environ.items() if k not in host_devices.THREADS}
     if threads is not None:
         env["PJRT_NPROC"] = str(threads)
+    if xla_flags:
+        env["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {xla_flags}".strip()
     out = subprocess.run([python, str(Path(__file__).parent / script), *args, "--repeats", str(REPEATS)], check=True,
                          capture_output=True, env=env, text=True, timeout=900)
     return json.loads(out.stdout.strip().splitlines()[-1])

@@ -34,11 +34,16 @@ def main() -> None:
     ap.add_argument("--update-epochs", type=int, default=CONFIG["UPDATE_EPOCHS"],
                     help="UPDATE_EPOCHS (bench_peers.py --split varies it to split the time)")
     ap.add_argument("--repeats", type=int, default=1, help="runs of the compiled program; the fastest is reported")
+    ap.add_argument("--iterations", type=int, help="NUM_UPDATES (TOTAL_TIMESTEPS set to match; default as published)")
+    ap.add_argument("--trace", help="profile one more run into this folder (jax.profiler, with a Perfetto trace)")
     args = ap.parse_args()
     sys.path.insert(0, args.folder)
     from ppo import make_train  # noqa: E402  (PureJaxRL's, from the snapshot)
 
-    train = make_train(dict(CONFIG, NUM_ENVS=args.num_envs, UPDATE_EPOCHS=args.update_epochs))
+    config = dict(CONFIG, NUM_ENVS=args.num_envs, UPDATE_EPOCHS=args.update_epochs)
+    if args.iterations:
+        config["TOTAL_TIMESTEPS"] = args.iterations * args.num_envs * CONFIG["NUM_STEPS"]
+    train = make_train(config)
     fn = jax.jit(train) if args.seeds == 1 else jax.jit(jax.vmap(train))
     rng = jax.random.PRNGKey(30)
     keys = rng if args.seeds == 1 else jax.random.split(rng, args.seeds)
@@ -51,6 +56,10 @@ def main() -> None:
         out = jax.block_until_ready(compiled(keys))
         runs.append(time.perf_counter() - t0)
     train_s = min(runs)
+    if args.trace:
+        jax.profiler.start_trace(args.trace, create_perfetto_trace=True)
+        out = jax.block_until_ready(compiled(keys))
+        jax.profiler.stop_trace()
     m = out["metrics"]
     ended, ret = np.asarray(m["returned_episode"]), np.asarray(m["returned_episode_returns"])
     axis = (-3, -2, -1)  # [..., updates, steps, envs] -> the last 10 updates

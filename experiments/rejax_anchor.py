@@ -36,11 +36,16 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=1, help="runs of the compiled program; the fastest is reported")
     ap.add_argument("--epochs", type=int, default=CONFIG["num_epochs"],
                     help="num_epochs (bench_peers.py --split varies it to split the time)")
+    ap.add_argument("--iterations", type=int, help="iterations of 4 x 128 env steps (default: PureJaxRL's 976)")
+    ap.add_argument("--trace", help="profile one more run into this folder (jax.profiler, with a Perfetto trace)")
     args = ap.parse_args()
     import rejax
     from rejax.evaluate import evaluate
 
-    algo = rejax.PPO.create(**dict(CONFIG, num_epochs=args.epochs))
+    config = dict(CONFIG, num_epochs=args.epochs)
+    if args.iterations:
+        config.update(total_timesteps=args.iterations * 4 * 128, eval_freq=args.iterations * 4 * 128)
+    algo = rejax.PPO.create(**config)
     algo = algo.replace(eval_callback=lambda algo, ts, rng: jax.numpy.zeros(()))  # the timed program trains only
     key = jax.random.PRNGKey(30)
     t0 = time.perf_counter()
@@ -51,6 +56,10 @@ def main() -> None:
         t0 = time.perf_counter()
         ts, _ = jax.block_until_ready(compiled(key))
         runs.append(time.perf_counter() - t0)
+    if args.trace:
+        jax.profiler.start_trace(args.trace, create_perfetto_trace=True)
+        ts, _ = jax.block_until_ready(compiled(key))
+        jax.profiler.stop_trace()
     _, returns = evaluate(algo.make_act(ts), jax.random.PRNGKey(0), algo.env, algo.env_params, 128,
                           algo.env_params.max_steps_in_episode)
     print(json.dumps({"compile_s": compile_s, "train_s": min(runs), "train_s_runs": runs,

@@ -392,6 +392,15 @@ def peer_split() -> str:
             f"{need * 250:.0f} us against our {ours['minibatch_step_us']:.0f} us.")
 
 
+def peer_ops() -> str:
+    """performance.md: bench_peers --ops's launches per iteration, all operations, per program."""
+    runs = json.loads((RESULTS / "bench_peers_ops.json").read_text())["launches_and_us_per_iteration"]
+    counts = {n: sum(c for c, _ in r.values()) for n, r in runs.items()}
+    copies = {n: r["copy"][0] for n, r in runs.items()}
+    return (f"| all operations | {counts['ours']:,.0f} | {counts['PureJaxRL']:,.0f} | {counts['Rejax']:,.0f} |\n"
+            f"| buffer copies (`copy`) | {copies['ours']:,.0f} | {copies['PureJaxRL']:,.0f} | {copies['Rejax']:,.0f} |")
+
+
 def deepsea_lr_readme() -> str:
     """README: explore_lr1e-4 over seeds 0-31, every solved seed at the treasure, against PPO's."""
     lr = [trap_study(st)["explore_lr1e-4"] for st in ("trap_study_deepsea_hold", "trap_study_deepsea_hold_confirm")]
@@ -778,6 +787,7 @@ CLAIMS = [
         "Ours is ahead of both on the same work, by {:.2f}x to {:.2f}x".format(*(lambda r: (min(r), max(r)))(
             [v["train_s"] / peers()["ours"]["train_s"] for k, v in peers().items() if k != "ours"])))),
     ("bench_peers --split: where the gap is", "docs/performance.md", peer_split),
+    ("bench_peers --ops: launches per iteration", "docs/performance.md", peer_ops),
     ("bench_swarm: the lowest medians", "docs/ahpso.md", lowest_counts),
     ("bench_swarm: 30-D sphere, bounded", "docs/ahpso.md", lambda: (
         f"30-D sphere, bounded: {swarm_bench()['bounded', 'sphere', 30, 'ahpso']:,.0f} against "
