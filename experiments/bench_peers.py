@@ -25,11 +25,13 @@ epochs (as `lab/ppo_time_split.py` does for ours alone): the slope is one epoch 
 4 x 128 steps, the values, GAE, the metrics). The gap to each peer is then split between the two.
 Writes experiments/results/bench_peers_split.{md,json}, stamped.
 
-`--ops` profiles one run of each of the three (one-thread pool, OPS_ITERATIONS iterations of the same
-work) with XLA:CPU's per-thunk trace events on (`--xla_cpu_enable_xprof_traceme`, which adds a
-little to every thunk), and sums each operation's own time (its children's taken out) by its name
-in the compiled program, less the trailing `.N`: the work operation by operation, per iteration.
-Writes experiments/results/bench_peers_ops.{md,json}, stamped.
+`--ops` profiles short runs of each of the three at 4 and at 2 update epochs (one-thread pool,
+OPS_RUNS, the same work) with XLA:CPU's per-thunk trace events on
+(`--xla_cpu_enable_xprof_traceme`, which costs a few us a launch) and counts each operation's
+launches and own time (its children's taken out) by its name in the compiled program, less the
+trailing `.N`: the work operation by operation, per iteration (differences of two run lengths); the
+two epoch counts split the launches between one epoch and the rest of an iteration. Writes
+experiments/results/bench_peers_ops.{md,json}, stamped.
 """
 
 from __future__ import annotations
@@ -113,19 +115,20 @@ def split(args, anchors: str, st: dict) -> None:
     write_md(RESULTS / "bench_peers_split.md", "\n".join(lines) + "\n", st)
 
 
-OPS_ITERATIONS = 20  # a short run of the same work: a trace of the full one holds millions of events
+OPS_RUNS = ((2, 4), (4, 4), (4, 2))  # (iterations, update epochs) of the profiled runs: short, since a trace
+# keeps a bounded number of events (a 20-iteration trace of the peers held the same count at 2 and 4 epochs)
 TRACEME = "--xla_cpu_enable_xprof_traceme=true"
 
 
-def _trace_ours(folder: str) -> None:
-    """`--ops`'s child for ours: PureJaxRL's work at OPS_ITERATIONS iterations on the one-thread pool
+def _trace_ours(folder: str, iterations: int, epochs: int) -> None:
+    """`--ops`'s child for ours: PureJaxRL's work at `iterations` and `epochs` on the one-thread pool
     (as the CLI runs one seed), compiled, run once, then run once more under the profiler."""
     import jax
 
     from ahpso_jax import config, host_devices, training
 
     cfg = config.load(["algo=ppo", "env=cartpole"] + PUREJAXRL_CARTPOLE +
-                      [f"total_timesteps={OPS_ITERATIONS * 512}", "progress=false"])
+                      [f"total_timesteps={iterations * 512}", f"ppo.update_epochs={epochs}", "progress=false"])
     host_devices.split_cpu(1)
     trainer = training.make_train(cfg)
     keys = training.seed_keys(cfg)
@@ -166,45 +169,66 @@ def op_times(folder: Path) -> dict[str, list[float]]:
 
 
 def ops(args, anchors: str, st: dict) -> None:
-    """`--ops`: each program's own time per operation name, per iteration."""
-    runs = {}
+    """`--ops`: each program's launches (and own time) per operation name, per iteration, from differences
+    of the OPS_RUNS profiles (what a run does once, its start and end, cancels): an iteration at 4
+    epochs, the work's, is half of 4 iterations less 2; one epoch an eighth of 4 epochs less 2 at 4
+    iterations; the rest of an iteration what 4 epochs leave."""
+    traces = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name in ("ours", "PureJaxRL", "Rejax"):
-            folder = Path(tmp) / name
-            if name == "ours":
-                env = dict(__import__("os").environ)
-                env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {TRACEME}".strip()
-                subprocess.run([sys.executable, __file__, "--trace-ours", str(folder)], check=True,
-                               capture_output=True, text=True, timeout=900, env=env)
-            else:
-                script = "purejaxrl_anchor.py" if name == "PureJaxRL" else "rejax_anchor.py"
-                extra = [args.purejaxrl] if name == "PureJaxRL" else []
-                run_anchor(args.anchor_python, script, extra + ["--iterations", str(OPS_ITERATIONS), "--trace",
-                                                                str(folder)], threads=1, xla_flags=TRACEME)
-            runs[name] = {k: [c / OPS_ITERATIONS, us / OPS_ITERATIONS] for k, (c, us) in op_times(folder).items()}
-            print(name, f"{sum(c for c, _ in runs[name].values()):.0f} thunks an iteration", flush=True)
+        for iterations, epochs in OPS_RUNS:
+            for name in ("ours", "PureJaxRL", "Rejax"):
+                folder = Path(tmp) / f"{name}-{iterations}-{epochs}"
+                if name == "ours":
+                    env = dict(__import__("os").environ)
+                    env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {TRACEME}".strip()
+                    subprocess.run([sys.executable, __file__, "--trace-ours", str(folder), str(iterations), str(epochs)],
+                                   check=True, capture_output=True, text=True, timeout=900, env=env)
+                else:
+                    script, extra = (("purejaxrl_anchor.py", [args.purejaxrl, "--update-epochs", str(epochs)])
+                                     if name == "PureJaxRL" else ("rejax_anchor.py", ["--epochs", str(epochs)]))
+                    run_anchor(args.anchor_python, script, extra + ["--iterations", str(iterations), "--trace",
+                                                                    str(folder)], threads=1, xla_flags=TRACEME)
+                traces[name, iterations, epochs] = op_times(folder)
+                print(name, iterations, "iterations,", epochs, "epochs:",
+                      f"{sum(c for c, _ in traces[name, iterations, epochs].values()):.0f} launches", flush=True)
+    programs = ("ours", "PureJaxRL", "Rejax")
+
+    def diff(name, a, b, scale):  # {op: [launches, us]} of (run a - run b) / scale
+        ops_ = set(traces[(name, *a)]) | set(traces[(name, *b)])
+        return {k: [(traces[(name, *a)].get(k, [0, 0.0])[i] - traces[(name, *b)].get(k, [0, 0.0])[i]) / scale
+                    for i in (0, 1)] for k in ops_}
+
+    runs = {n: diff(n, (4, 4), (2, 4), 2) for n in programs}  # one iteration at 4 epochs
+    epoch = {n: sum(c for c, _ in diff(n, (4, 4), (4, 2), 8).values()) for n in programs}
+    total = {n: sum(c for c, _ in runs[n].values()) for n in programs}
+    rest = {n: total[n] - 4 * epoch[n] for n in programs}
 
     def per(name, k, i):
         return runs[name].get(k, [0.0, 0.0])[i]
 
-    names = sorted({k for r in runs.values() for k in r}, key=lambda k: -max(per(n, k, 0) for n in runs))
-    top = [k for k in names if max(per(n, k, 0) for n in runs) >= 20]
-    lines = [f"# Operation by operation: PureJaxRL's CartPole work, 1 seed, one-thread pool, {OPS_ITERATIONS} "
-             "iterations profiled", "",
+    names = sorted({k for r in runs.values() for k in r}, key=lambda k: -max(abs(per(n, k, 0)) for n in programs))
+    top = [k for k in names if max(abs(per(n, k, 0)) for n in programs) >= 20]
+    lines = ["# Operation by operation: PureJaxRL's CartPole work, 1 seed, one-thread pool", "",
              f"Anchors' venv: {anchors}. Each program's compiled operations (XLA:CPU's thunks, named as in the "
              "compiled program less their `.N`: `ynn_fusion` a YNNPACK dot with what XLA fused into it, `dot` one of "
-             "Eigen's, `copy` a buffer copy, `while` a loop's own bookkeeping, the rest XLA's fused kernels), from one "
-             f"profiled run with `{TRACEME}`: launches per iteration, and (in brackets) their own time per iteration "
-             "in us. The trace events cost a few us a launch, so a profiled run takes ~5-15x an unprofiled one and "
-             "the times count launches more than work: read the launches. Operations launched at least 20 times an "
-             "iteration in some program:", "",
+             "Eigen's, `copy` a buffer copy, `while` a loop's own bookkeeping, the rest XLA's fused kernels), from "
+             f"profiled runs with `{TRACEME}` at (iterations, update epochs) {', '.join(map(str, OPS_RUNS))}: launches "
+             "per iteration at 4 epochs (half of 4 iterations less 2), and in brackets their own time in us. The "
+             "trace events cost a few us a launch, so a profiled run takes ~5-15x an unprofiled one and the times "
+             "count launches more than work: read the launches. Operations launched at least 20 times an iteration "
+             "in some program:", "",
              "| operation | ours | PureJaxRL | Rejax |", "|---|---|---|---|"]
     for k in top:
-        lines.append(f"| `{k}` | " + " | ".join(f"{per(n, k, 0):.0f} ({per(n, k, 1):.0f})" for n in runs) + " |")
-    lines.append("| all operations | " + " | ".join(
-        f"{sum(c for c, _ in r.values()):.0f} ({sum(u for _, u in r.values()):.0f})" for r in runs.values()) + " |")
-    write_json(RESULTS / "bench_peers_ops.json", {"launches_and_us_per_iteration": runs, "anchors": anchors,
-                                                   "iterations": OPS_ITERATIONS}, st)
+        lines.append(f"| `{k}` | " + " | ".join(f"{per(n, k, 0):.0f} ({per(n, k, 1):.0f})" for n in programs) + " |")
+    lines += ["", "All launches an iteration, split as `--split` splits the time (one epoch: an eighth of 4 epochs "
+              "less 2, at 4 iterations):", "", "| launches per iteration | ours | PureJaxRL | Rejax |",
+              "|---|---|---|---|"]
+    for label, row in (("at 4 epochs", total), ("one epoch", epoch), ("the rest of an iteration", rest)):
+        lines.append(f"| {label} | " + " | ".join(f"{row[n]:,.0f}" for n in programs) + " |")
+    write_json(RESULTS / "bench_peers_ops.json", {"runs": [list(r) for r in OPS_RUNS], "anchors": anchors,
+                                                   "launches_and_us_per_iteration": runs,
+                                                   "launches_one_epoch": epoch, "launches_rest": rest,
+                                                   "launches_per_iteration": total}, st)
     write_md(RESULTS / "bench_peers_ops.md", "\n".join(lines) + "\n", st)
 
 
@@ -216,8 +240,8 @@ def versions(python: str) -> str:
 
 
 def main() -> None:
-    if len(sys.argv) == 3 and sys.argv[1] == "--trace-ours":  # --ops's child for ours: its trace folder
-        return _trace_ours(sys.argv[2])
+    if len(sys.argv) == 5 and sys.argv[1] == "--trace-ours":  # --ops's child: trace folder, iterations, epochs
+        return _trace_ours(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--purejaxrl", required=True, help="the purejaxrl/ folder of a PureJaxRL snapshot")
     ap.add_argument("--anchor-python", required=True, help="the interpreter of the anchors' venv")
