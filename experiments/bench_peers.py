@@ -213,20 +213,21 @@ def ops(args, anchors: str, st: dict) -> None:
              "compiled program less their `.N`: `ynn_fusion` a YNNPACK dot with what XLA fused into it, `dot` one of "
              "Eigen's, `copy` a buffer copy, `while` a loop's own bookkeeping, the rest XLA's fused kernels), from "
              f"profiled runs with `{TRACEME}` at (iterations, update epochs) {', '.join(map(str, OPS_RUNS))}: launches "
-             "per iteration at 4 epochs (half of 4 iterations less 2), and in brackets their own time in us. The "
-             "trace events cost a few us a launch, so a profiled run takes ~5-15x an unprofiled one and the times "
-             "count launches more than work: read the launches. Operations launched at least 20 times an iteration "
-             "in some program:", "",
+             "per iteration at 4 epochs (half of 4 iterations less 2). The trace events cost a few us a launch, so a "
+             "profiled run takes ~5-15x an unprofiled one and its times measure the tracing: only the launches are "
+             "read (`--split` has the unprofiled times). Operations launched at least 20 times an iteration in some "
+             "program:", "",
              "| operation | ours | PureJaxRL | Rejax |", "|---|---|---|---|"]
     for k in top:
-        lines.append(f"| `{k}` | " + " | ".join(f"{per(n, k, 0):.0f} ({per(n, k, 1):.0f})" for n in programs) + " |")
+        lines.append(f"| `{k}` | " + " | ".join(f"{per(n, k, 0):,.0f}" for n in programs) + " |")
     lines += ["", "All launches an iteration, split as `--split` splits the time (one epoch: an eighth of 4 epochs "
               "less 2, at 4 iterations):", "", "| launches per iteration | ours | PureJaxRL | Rejax |",
               "|---|---|---|---|"]
     for label, row in (("at 4 epochs", total), ("one epoch", epoch), ("the rest of an iteration", rest)):
         lines.append(f"| {label} | " + " | ".join(f"{row[n]:,.0f}" for n in programs) + " |")
     write_json(RESULTS / "bench_peers_ops.json", {"runs": [list(r) for r in OPS_RUNS], "anchors": anchors,
-                                                   "launches_and_us_per_iteration": runs,
+                                                   "launches_per_iteration_by_operation": {
+                                                       n: {k: v[0] for k, v in r.items()} for n, r in runs.items()},
                                                    "launches_one_epoch": epoch, "launches_rest": rest,
                                                    "launches_per_iteration": total}, st)
     write_md(RESULTS / "bench_peers_ops.md", "\n".join(lines) + "\n", st)
