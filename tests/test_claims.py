@@ -393,12 +393,14 @@ def peer_split() -> str:
 
 
 def peer_ops() -> str:
-    """performance.md: bench_peers --ops's launches per iteration, all operations, per program."""
-    runs = json.loads((RESULTS / "bench_peers_ops.json").read_text())["launches_and_us_per_iteration"]
-    counts = {n: sum(c for c, _ in r.values()) for n, r in runs.items()}
-    copies = {n: r["copy"][0] for n, r in runs.items()}
-    return (f"| all operations | {counts['ours']:,.0f} | {counts['PureJaxRL']:,.0f} | {counts['Rejax']:,.0f} |\n"
-            f"| buffer copies (`copy`) | {copies['ours']:,.0f} | {copies['PureJaxRL']:,.0f} | {copies['Rejax']:,.0f} |")
+    """performance.md: bench_peers --ops's launches per iteration, at 4 epochs, one epoch and the rest."""
+    x = json.loads((RESULTS / "bench_peers_ops.json").read_text())
+    rows = [("at 4 epochs", x["launches_per_iteration"]), ("one epoch", x["launches_one_epoch"]),
+            ("the rest of an iteration", x["launches_rest"]),
+            ("of which, at 4 epochs: buffer copies (`copy`)",
+             {n: r["copy"] for n, r in x["launches_per_iteration_by_operation"].items()})]
+    return "\n".join(f"| {label} | " + " | ".join(f"{row[n]:,.0f}" for n in ("ours", "PureJaxRL", "Rejax")) + " |"
+                     for label, row in rows)
 
 
 def deepsea_lr_readme() -> str:
