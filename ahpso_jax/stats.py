@@ -76,33 +76,21 @@ def interval(scores, aggregate=iqm, reps: int = REPS, seed: int = 0):
         for start in range(0, reps, block):
             m = min(block, reps - start)
             rows = np.random.randint(0, n, size=(m, n, 1, points))[:, :, 0, :]  # [replicate, seed, point]
-            resampled = flat[rows, np.arange(points)]  # [replicate, seed, point]
-            for r in range(m) if aggregate not in _BATCHED else ():
-                estimates[start + r] = aggregate(resampled[r])
-            if aggregate in _BATCHED:
-                estimates[start:start + m] = _BATCHED[aggregate](resampled)
+            estimates[start:start + m] = _of_replicates(aggregate, flat[rows, np.arange(points)])
     alpha = (1.0 - CONFIDENCE) / 2
     low, high = np.percentile(estimates, [100 * alpha, 100 * (1.0 - alpha)], axis=0)
     shape = x.shape[1:]
     return aggregate(flat).reshape(shape), low.reshape(shape), high.reshape(shape)
 
 
-def _iqm_of_replicates(resampled) -> np.ndarray:
-    """`iqm` of each replicate [replicate, seed, point] -> [replicate, point], as `iqm(resampled[r])`
-    computes it (the same partition along the seed axis, the same mean over its middle)."""
-    if np.isnan(resampled).any():
-        return np.stack([iqm(r) for r in resampled])
-    x = np.moveaxis(resampled, 1, -1)
-    low = int(0.25 * x.shape[-1])
-    high = x.shape[-1] - low
-    return np.mean(np.partition(x, (low, high - 1), axis=-1)[..., low:high], axis=-1)
-
-
-def _mean_of_replicates(resampled) -> np.ndarray:
-    return np.mean(resampled, axis=1)
-
-
-_BATCHED = {iqm: _iqm_of_replicates, mean: _mean_of_replicates}
+def _of_replicates(aggregate, resampled) -> np.ndarray:
+    """`aggregate` of each replicate [replicate, seed, point] -> [replicate, point]. `iqm` and `mean`
+    reduce the seed axis 0 of any trailing shape, so the replicates go through in one call: the
+    same operations on each replicate, on the same memory layout as `aggregate(resampled[r])`. With
+    a NaN (iqm then hands over to scipy) or another aggregate: one call a replicate."""
+    if aggregate in (iqm, mean) and not np.isnan(resampled).any():
+        return aggregate(np.moveaxis(resampled, 1, 0))
+    return np.stack([aggregate(r) for r in resampled])
 
 
 def iqm_ci(scores, reps: int = REPS, seed: int = 0):

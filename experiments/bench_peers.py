@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 import gzip
 import json
+import os
 import re
 import statistics
 import subprocess
@@ -179,7 +180,7 @@ def ops(args, anchors: str, st: dict) -> None:
             for name in ("ours", "PureJaxRL", "Rejax"):
                 folder = Path(tmp) / f"{name}-{iterations}-{epochs}"
                 if name == "ours":
-                    env = dict(__import__("os").environ)
+                    env = dict(os.environ)
                     env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {TRACEME}".strip()
                     subprocess.run([sys.executable, __file__, "--trace-ours", str(folder), str(iterations), str(epochs)],
                                    check=True, capture_output=True, text=True, timeout=900, env=env)
