@@ -25,7 +25,12 @@ for the hybrids so a seed reruns alone to the same run):
 - `ahpso_ppo:hold2`, `ahpso_ppo:hold5`: after a phase adopts an actor other than PPO's, PPO's next
   2 (5: the whole next cycle) iterations move the critic only (`swarm.actor_hold`), so PPO's first
   steps on the adopted actor follow a critic that has learned its values from PPO's own rollouts;
-- `ahpso_ppo:stochastic_verified_hold2`: the second round's best rule with that hold.
+- `ahpso_ppo:stochastic_verified_hold2`: the second round's best rule with that hold;
+- `ahpso_ppo:layer`: the swarm's steps in units of each layer's scale (`swarm.scale=layer`): with
+  absolute units a step of `v_max` = 0.05 moves the output layer (the Gaussian's mean) by many of
+  its own scales and a hidden layer by a fraction of its, so an adopted actor's mean layer is
+  mostly the swarm's draw; `ahpso_ppo:layer_stochastic_verified`: with the second round's best
+  rule; `ahpso_ppo:half_steps`: absolute units, half the start spread and velocity clamp (0.025).
 
 The rules after `verified` are candidate fixes for the hybrid's falls after solving, each a rule
 Algorithm 1 leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
@@ -33,7 +38,9 @@ Algorithm 1 leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ah
 round follows the first's lead, the sampling policy (`--runs ppo,ahpso_ppo:stochastic_verified,`
 `ahpso_ppo:stochastic_episodes4,ahpso_ppo:skip_above450 --out results/stability_candidates2`); the
 third gives the critic time with the adopted actor first (`--runs ppo,ahpso_ppo:hold2,ahpso_ppo:hold5,`
-`ahpso_ppo:stochastic_verified_hold2 --out results/stability_candidates3`).
+`ahpso_ppo:stochastic_verified_hold2 --out results/stability_candidates3`); the fourth moves the
+swarm in each layer's units or in smaller steps (`--runs ppo,ahpso_ppo:layer,`
+`ahpso_ppo:layer_stochastic_verified,ahpso_ppo:half_steps --out results/stability_candidates4`).
 
 For each seed it reports, over the PPO iterations after the seed's *own* first solve (its first
 training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
@@ -83,6 +90,10 @@ RUNS = {
     "ahpso_ppo:hold5": HYBRID + ["swarm.actor_hold=5"],
     "ahpso_ppo:stochastic_verified_hold2": HYBRID + ["swarm.deterministic=false", "swarm.accept=verified",
                                                      "swarm.actor_hold=2"],
+    "ahpso_ppo:layer": HYBRID + ["swarm.scale=layer"],
+    "ahpso_ppo:layer_stochastic_verified": HYBRID + ["swarm.scale=layer", "swarm.deterministic=false",
+                                                     "swarm.accept=verified"],
+    "ahpso_ppo:half_steps": HYBRID + ["swarm.init_scale=0.025", "swarm.v_max=0.025"],
 }
 QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2"]
