@@ -46,7 +46,7 @@ For each seed it reports, over the PPO iterations after the seed's *own* first s
 training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
 (90% of the maximum) again, the share of those iterations below it, the longest run of them in a
 row and the lowest return; from the final actor the largest |weight| (PPO's own stay near 1) and
-the log-std of its Gaussian. Across seeds: IQM [95% CI], and the share of seeds on which the run
+the log-std of its Gaussian; the PPO iteration of its first solve. Across seeds: IQM [95% CI], and the share of seeds on which the run
 holds at least as well as PPO's run of the same seed (paired on the share below; ties count
 half, so 0.5 is "as PPO").
 
@@ -99,10 +99,11 @@ QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "sw
          "swarm.iterations=2"]
 
 
-def train(env: str, overrides: list[str], seeds: int, extra: list[str], run_dir: Path):
-    """(returns [iterations, seeds], final actor params with a leading seed axis)."""
+def train(env: str, overrides: list[str], seeds: int, first_seed: int, extra: list[str], run_dir: Path):
+    """(returns [iterations, seeds], final actor params with a leading seed axis) of seeds
+    `first_seed` .. `first_seed + seeds - 1`."""
     shutil.rmtree(run_dir, ignore_errors=True)
-    cfg = config.load([f"env={env}", f"num_seeds={seeds}", "seed=0", "progress=false", "checkpoint_every=0"]
+    cfg = config.load([f"env={env}", f"num_seeds={seeds}", f"seed={first_seed}", "progress=false", "checkpoint_every=0"]
                       + extra + overrides)
     run(cfg, run_dir)
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
@@ -119,8 +120,10 @@ def per_seed(returns: np.ndarray, actor, solved: float, below: float) -> dict:
                       for w in jax.tree.leaves(weights)], axis=0)
     log_std = np.asarray(actor["params"]["log_std"]).reshape(returns.shape[1], -1)[:, 0] \
         if "log_std" in actor["params"] else np.full(returns.shape[1], np.nan)
+    first = stats.first_sustained(returns, solved, 1)
     return {"fell": held["fell"], "share_below": held["share_below"], "longest_dip": held["longest_dip"],
-            "lowest": held["lowest"], "largest_weight": largest, "log_std": log_std}
+            "lowest": held["lowest"], "largest_weight": largest, "log_std": log_std,
+            "first_solve": np.where(first >= 0, first + 1, np.nan)}
 
 
 def main(argv=None):
@@ -129,6 +132,8 @@ def main(argv=None):
     ap.add_argument("--env", default="inverted_pendulum", choices=["inverted_pendulum", "cartpole"])
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--runs", default=",".join(RUNS), help=f"comma-separated, of: {', '.join(RUNS)} (default all)")
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds FIRST .. FIRST + seeds - 1 (a confirmation on fresh seeds)")
     ap.add_argument("--quick", action="store_true", help="tiny budgets and 2 seeds")
     ap.add_argument("--out", type=Path, help="output folder (default experiments/results)")
     args = ap.parse_args(argv)
@@ -144,18 +149,19 @@ def main(argv=None):
     curves, numbers = {}, {}
     for name in runs:
         overrides = RUNS[name]
-        returns, actor, cfg = train(args.env, overrides, seeds, extra, out / "runs" / name.replace(":", "-"))
+        returns, actor, cfg = train(args.env, overrides, seeds, args.first_seed, extra,
+                                    out / "runs" / name.replace(":", "-"))
         solved = make_env(cfg).max_return  # the task's maximum: these tasks declare one
         below = 0.9 * solved
         curves[name], numbers[name] = returns, per_seed(returns, actor, solved, below)
         print(name, {k: np.round(v, 2).tolist() for k, v in numbers[name].items()}, flush=True)
     shutil.rmtree(out / "runs")
     reps = 200 if args.quick else stats.REPS
-    write(out, args.env, seeds, curves, numbers, solved, below, reps, s)
+    write(out, args.env, seeds, args.first_seed, curves, numbers, solved, below, reps, s)
 
 
-def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, solved: float, below: float, reps: int,
-          s: dict) -> None:
+def write(out: Path, env: str, seeds: int, first_seed: int, curves: dict, numbers: dict, solved: float,
+          below: float, reps: int, s: dict) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -164,10 +170,10 @@ def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, solved: 
     stem = out / f"stability_{env}"
     keys = list(next(iter(numbers.values())))
     write_csv(stem.with_suffix(".csv"), ["run", "seed", *keys],
-              ([name, seed, *(f"{num[k][seed]:.6g}" for k in keys)] for name, num in numbers.items()
+              ([name, first_seed + seed, *(f"{num[k][seed]:.6g}" for k in keys)] for name, num in numbers.items()
                for seed in range(seeds)), s)
     write_csv(out / f"stability_{env}_curves.csv.gz", ["run", "seed", "iteration", "return_mean"],
-              ([name, seed, i + 1, f"{r:.1f}"] for name, c in curves.items() for seed in range(seeds)
+              ([name, first_seed + seed, i + 1, f"{r:.1f}"] for name, c in curves.items() for seed in range(seeds)
                for i, r in enumerate(c[:, seed])), s)
 
     def ci(x, digits=2):
@@ -180,17 +186,18 @@ def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, solved: 
 
     ppo = numbers["ppo"]
     lines = [stamp_lines(s).rstrip(), "",
-             f"# {env}: does the return stay up once the task is solved? {seeds} seeds (0-{seeds - 1}), shipped "
+             f"# {env}: does the return stay up once the task is solved? {seeds} seeds ({first_seed}-{first_seed + seeds - 1}), shipped "
              f"defaults; IQM [95% CI] across seeds", "",
              f"Per seed, over the PPO iterations after its own first training return of {solved:g} (the task's "
              f"maximum): the seeds that fell below {below:g} again, the share of those iterations below it, the "
              "longest run of them in a row and the lowest return; from the final actor, the largest |weight| "
-             "(log-std left out) and the Gaussian's log-std. Paired against PPO: the share of seeds on which the "
+             "(log-std left out) and the Gaussian's log-std; the PPO iteration of the first solve, the median over "
+             "the seeds that solved. Paired against PPO: the share of seeds on which the "
              "run's share below is lower than PPO's on the same seed, ties counting half [95% CI]: 0.5 holds as "
              "PPO does, below 0.5 holds worse. A seed that never solved has no number (the count says how many did).",
              "", "| run | seeds that solved | of them, fell again | share of later iterations below | longest dip "
-             "(iterations) | lowest return after solving | largest |weight| | log-std | paired against PPO |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "(iterations) | lowest return after solving | largest |weight| | log-std | first solve (iteration) | "
+             "paired against PPO |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, num in numbers.items():
         p = None if name == "ppo" else stats.paired_improvement(-num["share_below"], -ppo["share_below"], reps=reps)
         paired = "" if p is None else f"{p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}]"
@@ -198,9 +205,10 @@ def write(out: Path, env: str, seeds: int, curves: dict, numbers: dict, solved: 
         lines.append(f"| {name} | {int(solved_seeds.sum())} | {int(np.nansum(num['fell']))} | "
                      f"{ci(num['share_below'])} | {int(np.nanmax(num['longest_dip'])) if solved_seeds.any() else 'n/a'} "
                      f"(most) | {np.nanmin(num['lowest']) if solved_seeds.any() else float('nan'):.0f} (lowest) | "
-                     f"{ci(num['largest_weight'], 1)} | {ci(num['log_std'])} | {paired} |")
+                     f"{ci(num['largest_weight'], 1)} | {ci(num['log_std'])} | "
+                     f"{np.nanmedian(num['first_solve']) if solved_seeds.any() else float('nan'):g} | {paired} |")
     lines += ["", "Per seed, the share of the iterations after its first solve that were below:", "",
-              "| run | " + " | ".join(str(seed) for seed in range(seeds)) + " |", "|---|" + "---|" * seeds]
+              "| run | " + " | ".join(str(first_seed + seed) for seed in range(seeds)) + " |", "|---|" + "---|" * seeds]
     for name, num in numbers.items():
         lines.append(f"| {name} | " + " | ".join(f"{x:.2f}" for x in num["share_below"]) + " |")
     md = "\n".join(lines) + "\n"
