@@ -107,8 +107,8 @@ def train(env: str, overrides: list[str], seeds: int, first_seed: int, extra: li
                       + extra + overrides)
     run(cfg, run_dir)
     rows = list(csv.DictReader(open(run_dir / "metrics.csv")))
-    returns = np.array([[float(r["return_mean"]) if r["return_mean"] else np.nan for r in rows if r["seed"] == str(s)]
-                        for s in range(seeds)]).T
+    returns = np.array([[float(r["return_mean"]) if r["return_mean"] else np.nan for r in rows
+                         if r["seed"] == str(first_seed + s)] for s in range(seeds)]).T
     actor = run_dir_lib.load_params(run_dir / run_dir_lib.PARAMS_FILE)["actor"]
     return forward_fill(returns), actor, cfg
 
