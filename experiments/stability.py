@@ -30,7 +30,10 @@ for the hybrids so a seed reruns alone to the same run):
   absolute units a step of `v_max` = 0.05 moves the output layer (the Gaussian's mean) by many of
   its own scales and a hidden layer by a fraction of its, so an adopted actor's mean layer is
   mostly the swarm's draw; `ahpso_ppo:layer_stochastic_verified`: with the second round's best
-  rule; `ahpso_ppo:half_steps`: absolute units, half the start spread and velocity clamp (0.025).
+  rule; `ahpso_ppo:half_steps`, `quarter_steps`, `sixteenth_steps`: absolute units, the start spread
+  and velocity clamp 1/2, 1/4 and 1/16 of the default's (0.025, 0.0125, 0.003125): layer units
+  at iteration ~20 make the hidden layer's steps ~1/4 of the absolute ones and the mean layer's ~1/16,
+  so these tell the units from the size.
 
 The rules after `verified` are candidate fixes for the hybrid's falls after solving, each a rule
 Algorithm 1 leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
@@ -40,7 +43,9 @@ round follows the first's lead, the sampling policy (`--runs ppo,ahpso_ppo:stoch
 third gives the critic time with the adopted actor first (`--runs ppo,ahpso_ppo:hold2,ahpso_ppo:hold5,`
 `ahpso_ppo:stochastic_verified_hold2 --out results/stability_candidates3`); the fourth moves the
 swarm in each layer's units or in smaller steps (`--runs ppo,ahpso_ppo:layer,`
-`ahpso_ppo:layer_stochastic_verified,ahpso_ppo:half_steps --out results/stability_candidates4`).
+`ahpso_ppo:layer_stochastic_verified,ahpso_ppo:half_steps --out results/stability_candidates4`), and its
+control sizes the absolute steps as the layer units do (`--runs ppo,ahpso_ppo:quarter_steps,`
+`ahpso_ppo:sixteenth_steps --out results/stability_candidates4_size`).
 
 For each seed it reports, over the PPO iterations after the seed's *own* first solve (its first
 training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
@@ -94,6 +99,8 @@ RUNS = {
     "ahpso_ppo:layer_stochastic_verified": HYBRID + ["swarm.scale=layer", "swarm.deterministic=false",
                                                      "swarm.accept=verified"],
     "ahpso_ppo:half_steps": HYBRID + ["swarm.init_scale=0.025", "swarm.v_max=0.025"],
+    "ahpso_ppo:quarter_steps": HYBRID + ["swarm.init_scale=0.0125", "swarm.v_max=0.0125"],
+    "ahpso_ppo:sixteenth_steps": HYBRID + ["swarm.init_scale=0.003125", "swarm.v_max=0.003125"],
 }
 QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2"]
