@@ -100,16 +100,16 @@ def committed_curves(path: Path, column: str) -> dict:
     for r in rows:
         runs.setdefault(r["run"], {}).setdefault(int(r["seed"]), []).append(
             (int(r["iteration"]), float(r[column] or "nan")))
-    return {run: (np.array([i for i, _ in seeds[0]]), np.array([[v for _, v in seeds[s]] for s in sorted(seeds)]).T)
+    return {run: (np.array([i for i, _ in seeds[min(seeds)]]), np.array([[v for _, v in seeds[s]] for s in sorted(seeds)]).T)
             for run, seeds in runs.items()}
 
 
 @functools.cache
-def stability_curves() -> dict:
-    """{run: training return [iterations, seeds]}, forward-filled as the study reads them."""
+def stability_curves(study: str = ".") -> dict:
+    """{run: training return [iterations, seeds]} of a stability study, forward-filled as the study reads them."""
     from ahpso_jax.run.run_dir import forward_fill
 
-    curves = committed_curves(RESULTS / "stability_inverted_pendulum_curves.csv.gz", "return_mean")
+    curves = committed_curves(RESULTS / study / "stability_inverted_pendulum_curves.csv.gz", "return_mean")
     return {run: forward_fill(x) for run, (_, x) in curves.items()}
 
 
@@ -133,7 +133,16 @@ STABILITY_CANDIDATES = {
     "stability_candidates2": ("ahpso_ppo:stochastic_verified", "ahpso_ppo:stochastic_episodes4",
                               "ahpso_ppo:skip_above450"),
     "stability_candidates3": ("ahpso_ppo:hold2", "ahpso_ppo:hold5", "ahpso_ppo:stochastic_verified_hold2"),
+    "stability_candidates4": ("ahpso_ppo:layer", "ahpso_ppo:layer_stochastic_verified", "ahpso_ppo:half_steps"),
+    "stability_candidates4_size": ("ahpso_ppo:quarter_steps", "ahpso_ppo:sixteenth_steps"),
 }
+# the fourth round's rules on fresh seeds (16-31), beside PPO and the shipped hybrid
+STABILITY_CONFIRM = ("stability_candidates4_confirm", ("ahpso_ppo", "ahpso_ppo:layer", "ahpso_ppo:layer_stochastic_verified"))
+
+
+def first_solve(run: str, study: str = ".") -> float:
+    """The median over seeds of the PPO iteration of a run's first training return of 500."""
+    return float(np.median(stats.first_sustained(stability_curves(study)[run], 500, 1) + 1))
 
 
 def late_falls(start: int = 60) -> str:
@@ -682,9 +691,11 @@ CLAIMS = [
         "({1} against {2}, P = {0})".format(*vs_same_steps(fig5, 500_000)))),
     ("README: the hybrid falls after solving", "README.md", lambda: (
         f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]})")),
-    ("README: the best rule tried still falls", "README.md", lambda: (
-        f"none fixes it: {fell('ahpso_ppo:stochastic_verified', 'stability_candidates2').split()[0]} of 16 seeds "
-        "still fall")),
+    ("README: the layer units hold", "README.md", lambda: (
+        f"(`swarm.scale=layer`) {fell('ahpso_ppo:layer', 'stability_candidates4').split()[0]} of 16 seeds fall, and "
+        f"{fell('ahpso_ppo:layer', STABILITY_CONFIRM[0]).split()[0]} of 16 on fresh seeds (PPO: "
+        f"{fell('ppo', STABILITY_CONFIRM[0]).split()[0]}), where paired against PPO it holds as PPO does ("
+        + stability_row("ahpso_ppo:layer", STABILITY_CONFIRM[0]).strip(" |").split(" | ")[-1] + ")")),
     ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),
     ("stability: the shipped hybrid", "docs/results.md", lambda: (
         "| ahpso_ppo (shipped) | " + stability_row("ahpso_ppo").replace(fell("ahpso_ppo"), f"**{fell('ahpso_ppo')}**", 1))),
@@ -694,9 +705,17 @@ CLAIMS = [
     *((f"stability: {study}'s {run}", "docs/results.md",
        functools.partial(lambda run, study: f"| {run} | " + stability_row(run, study), run, study))
       for study, runs in STABILITY_CANDIDATES.items() for run in runs),
-    ("stability: at best 10 of 16 still fall", "docs/results.md", lambda: "at best {} of 16 seeds still fall, against "
+    ("stability: the first three rounds' best", "docs/results.md", lambda: "at best {} of 16 seeds still fall, against "
      "PPO's {}".format(min(int(fell(run, study).split()[0]) for study, runs in STABILITY_CANDIDATES.items()
-                           for run in runs), fell("ppo").split()[0])),
+                           for run in runs if not study.startswith("stability_candidates4")), fell("ppo").split()[0])),
+    *((f"stability: {STABILITY_CONFIRM[0]}'s {run}", "docs/results.md",
+       functools.partial(lambda run: f"| {run} | " + stability_row(run, STABILITY_CONFIRM[0]), run))
+      for run in ("ppo", *STABILITY_CONFIRM[1])),
+    *((f"stability: {study}'s first solves", "docs/results.md", functools.partial(lambda study, runs: (
+        "first reaches 500 at PPO iteration " + ", ".join(f"{first_solve(r, study):g} ({r})" for r in runs)),
+        study, runs)) for study, runs in (("stability_candidates4", ("ppo", *STABILITY_CANDIDATES["stability_candidates4"])),
+                                          ("stability_candidates4_size", STABILITY_CANDIDATES["stability_candidates4_size"]),
+                                          (STABILITY_CONFIRM[0], ("ppo", *STABILITY_CONFIRM[1])))),
     ("stability: from iteration 60 on", "docs/results.md", late_falls),
     ("stability: the greedy policy holds", "docs/results.md", greedy_holds),
     ("trap: Rejax's setting", "docs/results.md", lambda: "MountainCarContinuous-v0 | " + trap_row("mcc_rejax")),
@@ -836,7 +855,8 @@ def test_the_candidate_study_reran_ppo_and_the_hybrid_to_the_same_numbers():
     """The candidates' studies (later commits, the same seeds and configs) give PPO's (and the
     first round the shipped hybrid's) per-seed numbers of the main stability study, bit for bit."""
     for study, runs in (("stability_candidates", ("ppo", "ahpso_ppo")), ("stability_candidates2", ("ppo",)),
-                        ("stability_candidates3", ("ppo",))):
+                        ("stability_candidates3", ("ppo",)), ("stability_candidates4", ("ppo",)),
+                        ("stability_candidates4_size", ("ppo",))):
         for run in runs:
             for key, value in stability()[run].items():
                 np.testing.assert_array_equal(stability(study)[run][key], value, err_msg=f"{study} {run} {key}")
