@@ -51,9 +51,11 @@ For each seed it reports, over the PPO iterations after the seed's *own* first s
 training return at the task's maximum; `stats.after_first_solve`): whether it fell below `--below`
 (90% of the maximum) again, the share of those iterations below it, the longest run of them in a
 row and the lowest return; from the final actor the largest |weight| (PPO's own stay near 1) and
-the log-std of its Gaussian; the PPO iteration of its first solve. Across seeds: IQM [95% CI], and the share of seeds on which the run
-holds at least as well as PPO's run of the same seed (paired on the share below; ties count
-half, so 0.5 is "as PPO").
+the log-std of its Gaussian; the PPO iteration of its first solve. Across seeds: IQM [95% CI],
+and the share of seeds on which the run holds at least as well as PPO's run of the same seed
+(paired on the share below; ties count half, so 0.5 is "as PPO"). `--first-seed 16` confirms on
+fresh seeds (`results/stability_candidates4_confirm`); `--env cartpole --runs
+ppo,ahpso_ppo,ahpso_ppo:layer --out results/stability_cartpole_layer` is the layer units on cartpole.
 
 Writes `experiments/results/stability_<env>.md`, `.csv` (per seed), `_curves.csv.gz` (every
 seed's training return per PPO iteration) and `.png` (mean training return per PPO iteration,

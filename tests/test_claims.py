@@ -86,10 +86,16 @@ def phase_steps(study: str, task: str, variant: str) -> str:
     return row.strip("|").split("|")[-2].strip()
 
 
+def stability_file(study: str, suffix: str) -> Path:
+    """A stability study's one `stability_<env><suffix>` file: the main study's, or `study`'s folder's."""
+    (path,) = (RESULTS / study).glob(f"stability_*{suffix}")
+    return path
+
+
 @functools.cache
 def stability(study: str = "."):
     """The stability study's per-seed file: the main one, or `study`'s folder (stability_candidates)."""
-    return table(RESULTS / study / "stability_inverted_pendulum.csv")
+    return table(stability_file(study, ".csv"))
 
 
 def committed_curves(path: Path, column: str) -> dict:
@@ -109,7 +115,7 @@ def stability_curves(study: str = ".") -> dict:
     """{run: training return [iterations, seeds]} of a stability study, forward-filled as the study reads them."""
     from ahpso_jax.run.run_dir import forward_fill
 
-    curves = committed_curves(RESULTS / study / "stability_inverted_pendulum_curves.csv.gz", "return_mean")
+    curves = committed_curves(stability_file(study, "_curves.csv.gz"), "return_mean")
     return {run: forward_fill(x) for run, (_, x) in curves.items()}
 
 
@@ -137,6 +143,7 @@ STABILITY_CANDIDATES = {
     "stability_candidates4_size": ("ahpso_ppo:quarter_steps", "ahpso_ppo:sixteenth_steps"),
 }
 # the fourth round's rules on fresh seeds (16-31), beside PPO and the shipped hybrid
+STABILITY_CARTPOLE = "stability_cartpole_layer"  # the layer units on cartpole, beside PPO and the shipped hybrid
 STABILITY_CONFIRM = ("stability_candidates4_confirm", ("ahpso_ppo", "ahpso_ppo:layer", "ahpso_ppo:layer_stochastic_verified"))
 
 
@@ -715,7 +722,11 @@ CLAIMS = [
         "first reaches 500 at PPO iteration " + ", ".join(f"{first_solve(r, study):g} ({r})" for r in runs)),
         study, runs)) for study, runs in (("stability_candidates4", ("ppo", *STABILITY_CANDIDATES["stability_candidates4"])),
                                           ("stability_candidates4_size", STABILITY_CANDIDATES["stability_candidates4_size"]),
-                                          (STABILITY_CONFIRM[0], ("ppo", *STABILITY_CONFIRM[1])))),
+                                          (STABILITY_CONFIRM[0], ("ppo", *STABILITY_CONFIRM[1])),
+                                          (STABILITY_CARTPOLE, ("ppo", "ahpso_ppo", "ahpso_ppo:layer")))),
+    *((f"stability: {STABILITY_CARTPOLE}'s {run}", "docs/results.md",
+       functools.partial(lambda run: f"| {run} | " + stability_row(run, STABILITY_CARTPOLE), run))
+      for run in ("ppo", "ahpso_ppo", "ahpso_ppo:layer")),
     ("stability: from iteration 60 on", "docs/results.md", late_falls),
     ("stability: the greedy policy holds", "docs/results.md", greedy_holds),
     ("trap: Rejax's setting", "docs/results.md", lambda: "MountainCarContinuous-v0 | " + trap_row("mcc_rejax")),
