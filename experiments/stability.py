@@ -27,13 +27,13 @@ for the hybrids so a seed reruns alone to the same run):
   steps on the adopted actor follow a critic that has learned its values from PPO's own rollouts;
 - `ahpso_ppo:stochastic_verified_hold2`: the second round's best rule with that hold;
 - `ahpso_ppo:layer`: the swarm's steps in units of each layer's scale (`swarm.scale=layer`): with
-  absolute units a step of `v_max` = 0.05 moves the output layer (the Gaussian's mean) by many of
-  its own scales and a hidden layer by a fraction of its, so an adopted actor's mean layer is
-  mostly the swarm's draw; `ahpso_ppo:layer_stochastic_verified`: with the second round's best
-  rule; `ahpso_ppo:half_steps`, `quarter_steps`, `sixteenth_steps`: absolute units, the start spread
-  and velocity clamp 1/2, 1/4 and 1/16 of the default's (0.025, 0.0125, 0.003125): layer units
-  at iteration ~20 make the hidden layer's steps ~1/4 of the absolute ones and the mean layer's ~1/16,
-  so these tell the units from the size.
+  absolute units a step of `v_max` = 0.05 is ~0.2 of the hidden layer's scale and ~0.6 of the
+  output layer's (the Gaussian's mean) at PPO iteration ~20, for up to 20 moves a phase;
+  `ahpso_ppo:layer_stochastic_verified`: with the second round's best rule;
+  `ahpso_ppo:half_steps`, `quarter_steps`, `sixteenth_steps`: absolute units, the start spread and
+  velocity clamp 1/2, 1/4 and 1/16 of the default's (0.025, 0.0125, 0.003125): layer units at
+  iteration ~20 make the hidden layer's steps ~1/4 of the absolute ones and the mean layer's
+  1/8-1/16, so these tell the units from the size.
 
 The rules after `verified` are candidate fixes for the hybrid's falls after solving, each a rule
 Algorithm 1 leaves open (`python stability.py --seeds 16 --runs ppo,ahpso_ppo,ahpso_ppo:stochastic,`
@@ -195,7 +195,8 @@ def write(out: Path, env: str, seeds: int, first_seed: int, curves: dict, number
 
     ppo = numbers["ppo"]
     lines = [stamp_lines(s).rstrip(), "",
-             f"# {env}: does the return stay up once the task is solved? {seeds} seeds ({first_seed}-{first_seed + seeds - 1}), shipped "
+             f"# {env}: does the return stay up once the task is solved? {seeds} seeds "
+             f"({first_seed}-{first_seed + seeds - 1}), shipped "
              f"defaults; IQM [95% CI] across seeds", "",
              f"Per seed, over the PPO iterations after its own first training return of {solved:g} (the task's "
              f"maximum): the seeds that fell below {below:g} again, the share of those iterations below it, the "

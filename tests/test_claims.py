@@ -139,12 +139,15 @@ STABILITY_CANDIDATES = {
     "stability_candidates2": ("ahpso_ppo:stochastic_verified", "ahpso_ppo:stochastic_episodes4",
                               "ahpso_ppo:skip_above450"),
     "stability_candidates3": ("ahpso_ppo:hold2", "ahpso_ppo:hold5", "ahpso_ppo:stochastic_verified_hold2"),
+}
+# the fourth round, the step's units and size, and its control of the size alone
+STABILITY_ROUND4 = {
     "stability_candidates4": ("ahpso_ppo:layer", "ahpso_ppo:layer_stochastic_verified", "ahpso_ppo:half_steps"),
     "stability_candidates4_size": ("ahpso_ppo:quarter_steps", "ahpso_ppo:sixteenth_steps"),
 }
 # the fourth round's rules on fresh seeds (16-31), beside PPO and the shipped hybrid
-STABILITY_CARTPOLE = "stability_cartpole_layer"  # the layer units on cartpole, beside PPO and the shipped hybrid
 STABILITY_CONFIRM = ("stability_candidates4_confirm", ("ahpso_ppo", "ahpso_ppo:layer", "ahpso_ppo:layer_stochastic_verified"))
+STABILITY_CARTPOLE = "stability_cartpole_layer"  # the layer units on cartpole, beside PPO and the shipped hybrid
 
 
 def first_solve(run: str, study: str = ".") -> float:
@@ -161,8 +164,7 @@ def late_falls(start: int = 60) -> str:
 
 
 def first_solves() -> str:
-    c = stability_curves()
-    h, p = (np.median(stats.first_sustained(c[k], 500, 1) + 1) for k in ("ahpso_ppo", "ppo"))
+    h, p = (first_solve(k) for k in ("ahpso_ppo", "ppo"))
     return f"first reaches 500 at iteration {h:g} (the median over seeds; PPO at {p:g})"
 
 
@@ -711,17 +713,17 @@ CLAIMS = [
     ("stability: the falls are early", "docs/results.md", first_solves),
     *((f"stability: {study}'s {run}", "docs/results.md",
        functools.partial(lambda run, study: f"| {run} | " + stability_row(run, study), run, study))
-      for study, runs in STABILITY_CANDIDATES.items() for run in runs),
+      for study, runs in {**STABILITY_CANDIDATES, **STABILITY_ROUND4}.items() for run in runs),
     ("stability: the first three rounds' best", "docs/results.md", lambda: "at best {} of 16 seeds still fall, against "
      "PPO's {}".format(min(int(fell(run, study).split()[0]) for study, runs in STABILITY_CANDIDATES.items()
-                           for run in runs if not study.startswith("stability_candidates4")), fell("ppo").split()[0])),
+                           for run in runs), fell("ppo").split()[0])),
     *((f"stability: {STABILITY_CONFIRM[0]}'s {run}", "docs/results.md",
        functools.partial(lambda run: f"| {run} | " + stability_row(run, STABILITY_CONFIRM[0]), run))
       for run in ("ppo", *STABILITY_CONFIRM[1])),
     *((f"stability: {study}'s first solves", "docs/results.md", functools.partial(lambda study, runs: (
         "first reaches 500 at PPO iteration " + ", ".join(f"{first_solve(r, study):g} ({r})" for r in runs)),
-        study, runs)) for study, runs in (("stability_candidates4", ("ppo", *STABILITY_CANDIDATES["stability_candidates4"])),
-                                          ("stability_candidates4_size", STABILITY_CANDIDATES["stability_candidates4_size"]),
+        study, runs)) for study, runs in (("stability_candidates4", ("ppo", *STABILITY_ROUND4["stability_candidates4"])),
+                                          ("stability_candidates4_size", STABILITY_ROUND4["stability_candidates4_size"]),
                                           (STABILITY_CONFIRM[0], ("ppo", *STABILITY_CONFIRM[1])),
                                           (STABILITY_CARTPOLE, ("ppo", "ahpso_ppo", "ahpso_ppo:layer")))),
     *((f"stability: {STABILITY_CARTPOLE}'s {run}", "docs/results.md",
