@@ -132,8 +132,8 @@ class SwarmConfig(_OptimiserOptions):
     below), then the phase's; `iterations=0` switches the swarm off."""
 
     interval: int = 5  # PPO iterations between swarm phases
-    init_scale: float = 0.05  # particles 1..: actor params + N(0, init_scale^2)
-    v_max: float = 0.05  # per-step velocity clamp, in parameter units
+    init_scale: float = 0.05  # particles 1..: actor params + N(0, init_scale^2), in swarm.scale's units
+    v_max: float = 0.05  # per-step velocity clamp, in swarm.scale's units
     episodes: int = 1  # M: episodes per fitness evaluation
     deterministic: bool = True  # fitness from the greedy / mean action
     method: str = "ahpso"  # ahpso (section 3) | pso (plain PSO with w, c1, c2: the ablation)
@@ -147,9 +147,10 @@ class SwarmConfig(_OptimiserOptions):
     # fresh: new actors drawn by the network's initialiser, the output layer's weights x start_gain
     start: str = "actor"
     start_gain: float = 1.0  # fresh: 1 is the initialiser's own output gain (0.01, PPO's convention)
-    # the units of init_scale, v_max and sigma (not the paper's choice, which is absolute): absolute: parameter
-    # units, one number for every weight; layer: each layer's scale (hybrid.layer_units: its kernel's RMS)
-    scale: str = "absolute"
+    # the units of init_scale, v_max and sigma: layer (not the paper): each layer's scale (hybrid.layer_units:
+    # its kernel's RMS), so a step is the same share of every layer; absolute (the paper's): parameter units,
+    # one number for every weight. docs/results.md ("Holding a solved task") measures why layer is the default
+    scale: str = "layer"
     max_phases: Optional[int] = None  # phases run in the first max_phases cycles only (null: every cycle)
     # after a phase adopts an actor other than PPO's, PPO's next actor_hold iterations move its critic only
     # (not the paper): the critic learns the adopted actor's values before PPO's steps move it
@@ -202,7 +203,8 @@ class SwarmConfig(_OptimiserOptions):
         _require(s.start_gain > 0, f"swarm.start_gain={s.start_gain} must be > 0")
         _require(s.scale in SCALES, f"swarm.scale={s.scale!r} is not a choice; valid: {', '.join(SCALES)}")
         _require(s.scale == "absolute" or (math.isinf(s.x_min) and math.isinf(s.x_max)),
-                 f"swarm.scale={s.scale} needs unbounded positions (swarm.x_min, swarm.x_max: parameter units)")
+                 f"swarm.scale={s.scale} needs unbounded positions (swarm.x_min, swarm.x_max are parameter units); "
+                 "bound them with swarm.scale=absolute")
         _require(s.max_phases is None or s.max_phases >= 1,
                  f"swarm.max_phases={s.max_phases} must be >= 1 (or null: a phase every cycle)")
         _require(s.stuck_after is None or s.stuck_after >= 1,

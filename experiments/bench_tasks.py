@@ -107,10 +107,11 @@ def ppo(env: str, seeds: int, extra: list[str], work: Path, window: int) -> dict
 
 def phase_cost(env: str, extra: list[str], work: Path) -> dict:
     """One seed of AHPSO-PPO for PHASES cycles, against the same run with the swarm off."""
-    cfg = _load(env, ["algo=ahpso_ppo"] + extra)
+    hybrid_cfg = ["algo=ahpso_ppo", "swarm.scale=absolute"]  # the committed results' parameter units
+    cfg = _load(env, hybrid_cfg + extra)
     budget = [f"total_timesteps={PHASES * cfg.swarm.interval * cfg.ppo.num_envs * cfg.ppo.num_steps}"]
-    hybrid = run(_load(env, ["algo=ahpso_ppo"] + extra + budget), work / "hybrid")
-    off = run(_load(env, ["algo=ahpso_ppo", "swarm.iterations=0"] + extra + budget), work / "off")
+    hybrid = run(_load(env, hybrid_cfg + extra + budget), work / "hybrid")
+    off = run(_load(env, hybrid_cfg + ["swarm.iterations=0"] + extra + budget), work / "off")
     actor = run_dir_lib.load_params(work / "hybrid" / run_dir_lib.PARAMS_FILE)["actor"]
     weights, _ = split_fixed(jax.tree.map(lambda x: x[0] if cfg.num_seeds > 1 else x, actor))
     phases = hybrid["swarm_phases"]

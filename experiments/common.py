@@ -49,13 +49,15 @@ def cpu() -> str:
 
 
 def stamp(argv: list[str] | None = None) -> dict:
-    """The provenance of a result made by this process now (the command is `sys.argv`'s)."""
+    """The provenance of a result made by this process now (the command is `sys.argv`'s). `dirty`: a
+    tracked file outside `experiments/results/` differs from the commit (another study's fresh output
+    changes no code, so studies run one after another from one commit stamp it clean)."""
     import jax
 
     argv = sys.argv if argv is None else argv
     return {
         "commit": _git("rev-parse", "HEAD") or "unknown",
-        "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
+        "dirty": bool(_git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)experiments/results")),
         "command": " ".join(["python", *argv]),
         "jax": jax.__version__,
         "device": f"{jax.default_backend()}: {cpu()}",

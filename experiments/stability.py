@@ -8,7 +8,11 @@
 Trains, on the same seeds (0..N-1, shipped defaults, `deterministic_batching=true`
 for the hybrids so a seed reruns alone to the same run):
 - `ppo`;
-- `ahpso_ppo`: the hybrid's defaults;
+- `ahpso_ppo`: the hybrid's defaults (the swarm in layer units, `swarm.scale=layer`);
+- `ahpso_ppo:absolute`: the defaults with the swarm in parameter units (`swarm.scale=absolute`,
+  the default the first four rounds found falling; result files stamped before the layer default
+  call it `ahpso_ppo`). Every run from here to `stochastic_verified_hold2`, and the three
+  `*_steps` runs, moves in parameter units as those rounds did;
 - `ahpso_ppo:unbounded_mutation`: eq 21 as the paper writes it, the Cauchy
   jump added after the velocity clamp with no bound of its own
   (`swarm.bounded_mutation=false`);
@@ -81,28 +85,30 @@ from ahpso_jax.training import make_env
 from common import RESULTS, png_metadata, stamp, stamp_lines, write_csv
 
 HYBRID = ["algo=ahpso_ppo", "deterministic_batching=true"]
+ABSOLUTE = HYBRID + ["swarm.scale=absolute"]  # parameter units: the first three rounds' and the size control's
 RUNS = {
     "ppo": ["algo=ppo"],
     "ahpso_ppo": HYBRID,
-    "ahpso_ppo:unbounded_mutation": HYBRID + ["swarm.bounded_mutation=false"],
-    "ahpso_ppo:no_critic": HYBRID + ["swarm.critic_update=false"],
-    "ahpso_ppo:verified": HYBRID + ["swarm.accept=verified"],
-    "ahpso_ppo:stochastic": HYBRID + ["swarm.deterministic=false"],
-    "ahpso_ppo:episodes4": HYBRID + ["swarm.episodes=4"],
-    "ahpso_ppo:critic_episodes16": HYBRID + ["swarm.critic_episodes=16"],
-    "ahpso_ppo:stochastic_verified": HYBRID + ["swarm.deterministic=false", "swarm.accept=verified"],
-    "ahpso_ppo:stochastic_episodes4": HYBRID + ["swarm.deterministic=false", "swarm.episodes=4"],
-    "ahpso_ppo:skip_above450": HYBRID + ["swarm.skip_above=450"],
-    "ahpso_ppo:hold2": HYBRID + ["swarm.actor_hold=2"],
-    "ahpso_ppo:hold5": HYBRID + ["swarm.actor_hold=5"],
-    "ahpso_ppo:stochastic_verified_hold2": HYBRID + ["swarm.deterministic=false", "swarm.accept=verified",
+    "ahpso_ppo:absolute": ABSOLUTE,
+    "ahpso_ppo:unbounded_mutation": ABSOLUTE + ["swarm.bounded_mutation=false"],
+    "ahpso_ppo:no_critic": ABSOLUTE + ["swarm.critic_update=false"],
+    "ahpso_ppo:verified": ABSOLUTE + ["swarm.accept=verified"],
+    "ahpso_ppo:stochastic": ABSOLUTE + ["swarm.deterministic=false"],
+    "ahpso_ppo:episodes4": ABSOLUTE + ["swarm.episodes=4"],
+    "ahpso_ppo:critic_episodes16": ABSOLUTE + ["swarm.critic_episodes=16"],
+    "ahpso_ppo:stochastic_verified": ABSOLUTE + ["swarm.deterministic=false", "swarm.accept=verified"],
+    "ahpso_ppo:stochastic_episodes4": ABSOLUTE + ["swarm.deterministic=false", "swarm.episodes=4"],
+    "ahpso_ppo:skip_above450": ABSOLUTE + ["swarm.skip_above=450"],
+    "ahpso_ppo:hold2": ABSOLUTE + ["swarm.actor_hold=2"],
+    "ahpso_ppo:hold5": ABSOLUTE + ["swarm.actor_hold=5"],
+    "ahpso_ppo:stochastic_verified_hold2": ABSOLUTE + ["swarm.deterministic=false", "swarm.accept=verified",
                                                      "swarm.actor_hold=2"],
     "ahpso_ppo:layer": HYBRID + ["swarm.scale=layer"],
     "ahpso_ppo:layer_stochastic_verified": HYBRID + ["swarm.scale=layer", "swarm.deterministic=false",
                                                      "swarm.accept=verified"],
-    "ahpso_ppo:half_steps": HYBRID + ["swarm.init_scale=0.025", "swarm.v_max=0.025"],
-    "ahpso_ppo:quarter_steps": HYBRID + ["swarm.init_scale=0.0125", "swarm.v_max=0.0125"],
-    "ahpso_ppo:sixteenth_steps": HYBRID + ["swarm.init_scale=0.003125", "swarm.v_max=0.003125"],
+    "ahpso_ppo:half_steps": ABSOLUTE + ["swarm.init_scale=0.025", "swarm.v_max=0.025"],
+    "ahpso_ppo:quarter_steps": ABSOLUTE + ["swarm.init_scale=0.0125", "swarm.v_max=0.0125"],
+    "ahpso_ppo:sixteenth_steps": ABSOLUTE + ["swarm.init_scale=0.003125", "swarm.v_max=0.003125"],
 }
 QUICK = ["total_timesteps=20480", "max_episode_steps=50", "eval_episodes=2", "swarm.num_particles=4",
          "swarm.iterations=2"]

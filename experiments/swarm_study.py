@@ -55,7 +55,8 @@ from reproduce import fmt, read_curves, run_config, train
 # task: the usual threshold (as in reproduce.py and bench_tasks.py)
 TASKS = {"cartpole": 475.0, "inverted_pendulum": 450.0, "gymnax/Pendulum-v1": -200.0, "gymnax/Acrobot-v1": -100.0,
          "gymnax/MountainCarContinuous-v0": 90.0}
-HYBRID = ["algo=ahpso_ppo"]
+# the committed study moves the swarm in parameter units (swarm.scale=absolute, the default before layer units)
+HYBRID = ["algo=ahpso_ppo", "swarm.scale=absolute"]
 LEAN = HYBRID + ["swarm.num_particles=5", "swarm.iterations=5", "swarm.interval=10", "swarm.patience=2"]
 # name: (overrides, what it is); `{threshold}` is the task's
 VARIANTS = {

@@ -876,7 +876,7 @@ def test_adopt_gain_sharpens_a_discrete_adopted_actors_logits_and_keeps_its_gree
     layer's kernel and bias times g, so its logits are g times gbest's: the same argmax in every
     cell; the reported move is gbest's own."""
     cfg, env, init, phase = make_phase(["swarm.adopt_gain=30", "env=gymnax/DeepSea-bsuite", "env_kwargs.size=4",
-                                        "swarm.start=fresh", "swarm.start_gain=100", "max_episode_steps=4",
+                                        "swarm.scale=absolute", "swarm.start=fresh", "swarm.start_gain=100", "max_episode_steps=4",
                                         "swarm.critic_update=false", "swarm.progress_weight=1", "network.actor_hidden=[8]",
                                         "network.critic_hidden=[8]"])
     state = init(jax.random.PRNGKey(0))
