@@ -287,7 +287,7 @@ def write_table(path: Path, env: str, seeds: int, numbers: dict, summaries: dict
 def write_csvs(out: Path, numbers: dict, curves: dict, s: dict) -> None:
     keys = list(next(iter(numbers.values())))
     write_csv(out / "per_seed.csv", ["run", "seed", *keys],
-              ([name, seed, *(f"{num[k][seed]:.6g}" for k in keys)] for name, num in numbers.items()
+              ([name, seed, *(f"{num[k][seed]:.10g}" for k in keys)] for name, num in numbers.items()
                for seed in range(len(num["final_return"]))), s)
     cell = lambda x: "" if np.isnan(x) else f"{x:.1f}"
     write_csv(out / "curves.csv.gz", ["run", "seed", "iteration", "env_steps", "wall_time_s", "return_mean",

@@ -92,6 +92,11 @@ def stability_file(study: str, suffix: str) -> Path:
     return path
 
 
+def device(study: str = ".") -> str:
+    """The CPU a stability study ran on, from its per-seed file's stamp."""
+    return read_csv_stamp(stability_file(study, ".csv"))["device"]
+
+
 @functools.cache
 def stability(study: str = "."):
     """The stability study's per-seed file: the main one, or `study`'s folder (stability_candidates)."""
@@ -620,6 +625,22 @@ def vs_same_steps(data, budget: int) -> tuple[str, str, str]:
     return paired(x, y), f"{stats.iqm(x):.0f}", f"{stats.iqm(y):.0f}"
 
 
+def figure_row(data, run: str, threshold: int, first: bool) -> str:
+    """A row of results.md's Fig. 5 / Fig. 6 table: IQM [CI] of the final return, the mean evaluation
+    return, (`first`: the PPO iterations to a first training return of `threshold`,) the iterations
+    until it stays there for 20 (seeds that got there), the IQM of the real env steps to that, and
+    the mean real env steps per seed."""
+    x = data()[run]
+    ci = "{:.0f} [{:.0f}, {:.0f}]".format
+    cells = [ci(*stats.iqm_ci(x["final_return"])), ci(*stats.iqm_ci(x["mean_eval_return"]))]
+    if first:
+        cells.append(ci(*stats.iqm_ci(x[f"iterations_first_{threshold}"])))
+    cells += [f"{ci(*stats.iqm_ci(x[f'iterations_stay20_{threshold}']))} "
+              f"({int(x[f'reached_stay20_{threshold}'].sum())} of {len(x['final_return'])})",
+              f"{stats.iqm(x[f'env_steps_stay20_{threshold}']):,.0f}", f"{np.mean(x['env_steps_total']):,.0f}"]
+    return f"| {run} | " + " | ".join(cells) + " |"
+
+
 def share(data, run: str, column: str) -> str:
     """IQM [CI] of a per-seed share column, three decimals (reproduce.py's holding tables)."""
     return "{:.3f} [{:.3f}, {:.3f}]".format(*stats.iqm_ci(data()[run][column]))
@@ -642,6 +663,11 @@ def vs_ppo(data, column: str, fewer: bool = False) -> str:
 
 # (id, doc, the text it must hold, recomputed).
 CLAIMS = [
+    *((f"fig5: the table's {run} row", "docs/results.md", functools.partial(figure_row, fig5, run, 475, False))
+      for run in ("ppo", "ahpso_ppo", "ahpso_ppo:pso", "ahpso_ppo:no_critic", "ahpso_ppo:verified", "ppo:same_steps",
+                  "ddpg")),
+    *((f"fig6: the table's {run} row", "docs/results.md", functools.partial(figure_row, fig6, run, 450, True))
+      for run in ("ppo", "ahpso_ppo", "ppo:same_steps", "ddpg")),
     ("fig5: fewer PPO iterations to stay at 475", "docs/results.md", lambda: (
         f"fewer PPO iterations to stay at 475: "
         f"{vs_ppo(fig5, 'iterations_stay20_475', fewer=True)}")),
@@ -864,21 +890,21 @@ CLAIMS = [
 ]
 
 
-def test_the_candidate_study_reran_ppo_and_the_hybrid_to_the_same_numbers():
-    """The candidates' studies (later commits, the same seeds and configs) give PPO's (and the
-    first round the shipped hybrid's) per-seed numbers of the main stability study, bit for bit."""
-    for study, runs in (("stability_candidates", ("ppo", "ahpso_ppo")), ("stability_candidates2", ("ppo",)),
-                        ("stability_candidates3", ("ppo",)), ("stability_candidates4", ("ppo",)),
-                        ("stability_candidates4_size", ("ppo",))):
-        for run in runs:
-            for key, value in stability()[run].items():
-                np.testing.assert_array_equal(stability(study)[run][key], value, err_msg=f"{study} {run} {key}")
+def test_the_candidate_studies_reran_ppo_to_the_same_numbers():
+    """The candidate rounds (later commits, the same seeds and configs, one kind of CPU) give the
+    first round's PPO per-seed numbers, bit for bit."""
+    reference = stability("stability_candidates")["ppo"]
+    for study in ("stability_candidates2", "stability_candidates3", "stability_candidates4",
+                  "stability_candidates4_size"):
+        assert device(study) == device("stability_candidates"), f"{study} ran on another kind of CPU"
+        for key, value in reference.items():
+            np.testing.assert_array_equal(stability(study)["ppo"][key], value, err_msg=f"{study} ppo {key}")
 
 
 def test_verified_acceptance_changed_no_seeds_curve():
-    """results.md: under `verified` every seed's curve is the default's, bit for bit."""
+    """results.md: under `verified` every seed's curve is the parameter-unit hybrid's, bit for bit."""
     c = stability_curves()
-    np.testing.assert_array_equal(c["ahpso_ppo:verified"], c["ahpso_ppo"])
+    np.testing.assert_array_equal(c["ahpso_ppo:verified"], c["ahpso_ppo:absolute"])
 
 
 @pytest.mark.parametrize("name,path,expected", CLAIMS, ids=[c[0] for c in CLAIMS])
