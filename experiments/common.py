@@ -48,16 +48,21 @@ def cpu() -> str:
     return f"{model} ({isa})"
 
 
+# tracked paths no study reads: what they hold cannot change a result
+NOT_READ = ("experiments/results", "docs", "README.md", "CITATION.cff", "notebooks")
+
+
 def stamp(argv: list[str] | None = None) -> dict:
     """The provenance of a result made by this process now (the command is `sys.argv`'s). `dirty`: a
-    tracked file outside `experiments/results/` differs from the commit (another study's fresh output
-    changes no code, so studies run one after another from one commit stamp it clean)."""
+    tracked file a run can read (the package, the scripts, the configs: anything but `NOT_READ`)
+    differs from the commit, so a doc edit or another study's fresh output beside a run leaves it clean."""
     import jax
 
     argv = sys.argv if argv is None else argv
     return {
         "commit": _git("rev-parse", "HEAD") or "unknown",
-        "dirty": bool(_git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)experiments/results")),
+        "dirty": bool(_git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                            *(f":(exclude){path}" for path in NOT_READ))),
         "command": " ".join(["python", *argv]),
         "jax": jax.__version__,
         "device": f"{jax.default_backend()}: {cpu()}",
