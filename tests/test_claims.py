@@ -683,7 +683,7 @@ CLAIMS = [
         f"touches 450 on the pendulum sooner (P = "
         f"{vs_ppo(fig6, 'iterations_first_450', fewer=True)})")),
     ("the paper's claims: holding 450", "docs/results.md", lambda: (
-        f"on the pendulum PPO holds it sooner (P(AHPSO-PPO fewer) = "
+        f"on the pendulum AHPSO-PPO holds it sooner (P(AHPSO-PPO fewer) = "
         f"{vs_ppo(fig6, 'iterations_stay20_450', fewer=True)})")),
     ("fig6: holding 450 for 20", "docs/results.md", lambda: (
         f"stays there for 20: P = "
@@ -695,7 +695,9 @@ CLAIMS = [
     ("fig6: behind PPO given the same steps at 150k", "docs/results.md", lambda: (
         "(P = {0}: a training return of {1} against {2})".format(*vs_same_steps(fig6, 150_000)))),
     ("fig6: the hybrid's real steps per seed", "docs/results.md", lambda: (
-        f"from 6,002,080 to {np.mean(fig6()['ahpso_ppo']['env_steps_total']):,.0f}")),
+        f"AHPSO-PPO spends {np.mean(fig6()['ahpso_ppo']['env_steps_total']):,.0f} real env steps a seed")),
+    ("fig6: behind PPO given the same steps at 50k", "docs/results.md", lambda: (
+        "behind at 50k ({1} against {2}, P = {0})".format(*vs_same_steps(fig6, 50_000)))),
     ("confirm: Pendulum-v1's evaluation at B, lean", "docs/results.md", lambda: (
         f"**{versus_ppo('swarm_study_confirm', 'gymnax/Pendulum-v1', 'lean', 'eval_at_B')} +**")),
     ("confirm: cartpole at B/4, the control", "docs/results.md", lambda: (
