@@ -152,7 +152,8 @@ STABILITY_ROUND4 = {
 }
 # the fourth round's rules on fresh seeds (16-31), beside PPO and the shipped hybrid
 STABILITY_CONFIRM = ("stability_candidates4_confirm", ("ahpso_ppo", "ahpso_ppo:layer", "ahpso_ppo:layer_stochastic_verified"))
-STABILITY_CARTPOLE = "stability_cartpole_layer"  # the layer units on cartpole, beside PPO and the shipped hybrid
+# the layer units on cartpole, beside PPO and the hybrid in parameter units (its `ahpso_ppo`, the default then)
+STABILITY_CARTPOLE = "stability_cartpole_layer"
 
 
 def first_solve(run: str, study: str = ".") -> float:
@@ -160,16 +161,16 @@ def first_solve(run: str, study: str = ".") -> float:
     return float(np.median(stats.first_sustained(stability_curves(study)[run], 500, 1) + 1))
 
 
-def late_falls(start: int = 60) -> str:
-    """From PPO iteration `start` on: seeds below 450, the hybrid's and PPO's, and P(the hybrid's share is lower)."""
+def late_falls(run: str, start: int = 60) -> str:
+    """From PPO iteration `start` on: seeds below 450, the run's and PPO's, and P(the run's share is lower)."""
     c = stability_curves()
-    h, p = (c[k][start:] < 450 for k in ("ahpso_ppo", "ppo"))
+    h, p = (c[k][start:] < 450 for k in (run, "ppo"))
     return (f"From PPO iteration {start} on it falls on {h.any(axis=0).sum()} seeds against PPO's {p.any(axis=0).sum()} "
             f"(paired P = {paired(-h.mean(axis=0), -p.mean(axis=0))}")
 
 
-def first_solves() -> str:
-    h, p = (first_solve(k) for k in ("ahpso_ppo", "ppo"))
+def first_solves(run: str) -> str:
+    h, p = (first_solve(k) for k in (run, "ppo"))
     return f"first reaches 500 at iteration {h:g} (the median over seeds; PPO at {p:g})"
 
 
@@ -726,19 +727,24 @@ CLAIMS = [
     ("robustness: the pendulum's row", "docs/results.md", lambda: robustness_row("pendulum", "fig6_inverted_pendulum")),
     ("fig5: behind PPO given the same steps at 500k", "docs/results.md", lambda: (
         "({1} against {2}, P = {0})".format(*vs_same_steps(fig5, 500_000)))),
-    ("README: the hybrid falls after solving", "README.md", lambda: (
-        f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]})")),
+    ("README: the default hybrid after solving", "README.md", lambda: (
+        f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]}; with the steps in "
+        f"parameter units {fell('ahpso_ppo:absolute').split()[0]})")),
     ("README: the layer units hold", "README.md", lambda: (
         f"(`swarm.scale=layer`) {fell('ahpso_ppo:layer', 'stability_candidates4').split()[0]} of 16 seeds fall, and "
         f"{fell('ahpso_ppo:layer', STABILITY_CONFIRM[0]).split()[0]} of 16 on fresh seeds (PPO: "
         f"{fell('ppo', STABILITY_CONFIRM[0]).split()[0]}), where paired against PPO it holds as PPO does ("
         + stability_row("ahpso_ppo:layer", STABILITY_CONFIRM[0]).strip(" |").split(" | ")[-1] + ")")),
     ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),
-    ("stability: the shipped hybrid", "docs/results.md", lambda: (
-        "| ahpso_ppo (shipped) | " + stability_row("ahpso_ppo").replace(fell("ahpso_ppo"), f"**{fell('ahpso_ppo')}**", 1))),
+    ("stability: the default hybrid", "docs/results.md", lambda: (
+        "| ahpso_ppo (the default: layer units) | " + stability_row("ahpso_ppo"))),
+    ("stability: parameter units", "docs/results.md", lambda: (
+        "| ahpso_ppo:absolute (parameter units) | "
+        + stability_row("ahpso_ppo:absolute").replace(fell("ahpso_ppo:absolute"), f"**{fell('ahpso_ppo:absolute')}**", 1))),
+    ("stability: the default's first solve", "docs/results.md", functools.partial(first_solves, "ahpso_ppo")),
     ("stability: no critic", "docs/results.md", lambda: "| ahpso_ppo:no_critic | " + stability_row("ahpso_ppo:no_critic")),
     ("stability: verified", "docs/results.md", lambda: "| ahpso_ppo:verified | " + stability_row("ahpso_ppo:verified")),
-    ("stability: the falls are early", "docs/results.md", first_solves),
+    ("stability: the falls are early", "docs/results.md", functools.partial(first_solves, "ahpso_ppo:absolute")),
     *((f"stability: {study}'s {run}", "docs/results.md",
        functools.partial(lambda run, study: f"| {run} | " + stability_row(run, study), run, study))
       for study, runs in {**STABILITY_CANDIDATES, **STABILITY_ROUND4}.items() for run in runs),
@@ -757,7 +763,7 @@ CLAIMS = [
     *((f"stability: {STABILITY_CARTPOLE}'s {run}", "docs/results.md",
        functools.partial(lambda run: f"| {run} | " + stability_row(run, STABILITY_CARTPOLE), run))
       for run in ("ppo", "ahpso_ppo", "ahpso_ppo:layer")),
-    ("stability: from iteration 60 on", "docs/results.md", late_falls),
+    ("stability: from iteration 60 on", "docs/results.md", functools.partial(late_falls, "ahpso_ppo:absolute")),
     ("stability: the greedy policy holds", "docs/results.md", greedy_holds),
     ("trap: Rejax's setting", "docs/results.md", lambda: "MountainCarContinuous-v0 | " + trap_row("mcc_rejax")),
     ("trap: gymnax-blines' setting", "docs/results.md", lambda: (
