@@ -54,7 +54,7 @@ def main():
     for label, actor in (("fresh", fresh), (f"learnt (PPO defaults, final {float(np.mean(final)):.0f})", learnt)):
         x0 = ravel_pytree(actor)[0]
         for sigma in (cfg.swarm.sigma, 0.0):
-            hcfg = config.load(["env=cartpole", "algo=ahpso_ppo", f"swarm.sigma={sigma}"])
+            hcfg = config.load(["env=cartpole", "algo=ahpso_ppo", "swarm.scale=absolute", f"swarm.sigma={sigma}"])
             init, _, phase = hybrid.make_hybrid(env, hcfg, 10)
             start = init(jax.random.PRNGKey(0))
             params = {**start.ppo.params, "actor": actor}

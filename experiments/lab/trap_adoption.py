@@ -40,7 +40,7 @@ from trap_ppo import SETTINGS, THRESHOLD  # noqa: E402
 
 TASK, BLINES = SETTINGS["mcc_gymnax_blines"][:2]
 BASE = BLINES + ["ppo.normalize_obs=true"]
-EXPLORE = ["algo=ahpso_ppo", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1"]
+EXPLORE = ["algo=ahpso_ppo", "swarm.scale=absolute", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1"]
 PRESERVE = ["ppo.normalize_obs_preserve=true"]
 VARIANTS = {
     "fresh": EXPLORE,
