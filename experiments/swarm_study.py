@@ -7,7 +7,9 @@
 Each task trains with its shipped defaults (`ahpso_jax/configs/`), every variant on the same seeds
 (0..N-1, vmapped in one program a run), with deterministic evaluations on fresh episodes every
 `EVAL_EVERY` PPO iterations. The variants (`VARIANTS`) are PPO, AHPSO-PPO's defaults (Table 1: 20
-particles x 20 iterations every 5 PPO iterations) and cheaper swarms built from the budget keys
+particles x 20 iterations every 5 PPO iterations) with the swarm in parameter units
+(`swarm.scale=absolute`, as the committed studies ran them) and as shipped (`ahpso_layer`: layer
+units), and cheaper swarms built from the budget keys
 (`swarm.num_particles`, `iterations`, `interval`, `patience`, `skip_above`) and `swarm.reuse`.
 
 The budget B is PPO's own run (the task's `total_timesteps`), in *real* env steps, the swarm's
@@ -61,7 +63,9 @@ LEAN = HYBRID + ["swarm.num_particles=5", "swarm.iterations=5", "swarm.interval=
 # name: (overrides, what it is); `{threshold}` is the task's
 VARIANTS = {
     "ppo": (["algo=ppo"], "PPO alone"),
-    "ahpso": (HYBRID, "AHPSO-PPO's defaults: 20 particles x 20 iterations every 5 PPO iterations"),
+    "ahpso": (HYBRID, "AHPSO-PPO's defaults but for the units: 20 particles x 20 iterations every 5 PPO iterations, "
+                      "the swarm in parameter units"),
+    "ahpso_layer": (["algo=ahpso_ppo"], "AHPSO-PPO's defaults: ahpso in layer units (swarm.scale=layer)"),
     "lean": (LEAN, "5 particles x 5 iterations every 10 PPO iterations, a phase stops after 2 evaluations "
                    "without a gbest improvement"),
     "lean_reuse": (LEAN + ["swarm.reuse=ppo_batch"], "lean, its 4 fresh episodes of the adopted actor in "
