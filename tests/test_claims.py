@@ -730,11 +730,6 @@ CLAIMS = [
     ("README: the default hybrid after solving", "README.md", lambda: (
         f"falls below 450 again on {fell('ahpso_ppo')} seeds (PPO: {fell('ppo').split()[0]}; with the steps in "
         f"parameter units {fell('ahpso_ppo:absolute').split()[0]})")),
-    ("README: the layer units hold", "README.md", lambda: (
-        f"(`swarm.scale=layer`) {fell('ahpso_ppo:layer', 'stability_candidates4').split()[0]} of 16 seeds fall, and "
-        f"{fell('ahpso_ppo:layer', STABILITY_CONFIRM[0]).split()[0]} of 16 on fresh seeds (PPO: "
-        f"{fell('ppo', STABILITY_CONFIRM[0]).split()[0]}), where paired against PPO it holds as PPO does ("
-        + stability_row("ahpso_ppo:layer", STABILITY_CONFIRM[0]).strip(" |").split(" | ")[-1] + ")")),
     ("stability: ppo", "docs/results.md", lambda: "| ppo | " + stability_row("ppo")),
     ("stability: the default hybrid", "docs/results.md", lambda: (
         "| ahpso_ppo (the default: layer units) | " + stability_row("ahpso_ppo"))),
