@@ -894,14 +894,15 @@ CLAIMS = [
 
 
 def test_the_candidate_studies_reran_ppo_to_the_same_numbers():
-    """The candidate rounds (later commits, the same seeds and configs, one kind of CPU) give the
-    first round's PPO per-seed numbers, bit for bit."""
-    reference = stability("stability_candidates")["ppo"]
-    for study in ("stability_candidates2", "stability_candidates3", "stability_candidates4",
+    """The candidate rounds (later commits, the same seeds and configs, an AVX2 CPU) give the main
+    study's (an AVX-512 CPU) PPO per-seed numbers, bit for bit: PPO's pendulum runs are the same on
+    both. The hybrid's are not (results.md)."""
+    assert device("stability_candidates") != device(), "the claim is about two kinds of CPU"
+    for study in ("stability_candidates", "stability_candidates2", "stability_candidates3", "stability_candidates4",
                   "stability_candidates4_size"):
-        assert device(study) == device("stability_candidates"), f"{study} ran on another kind of CPU"
-        for key, value in reference.items():
-            np.testing.assert_array_equal(stability(study)["ppo"][key], value, err_msg=f"{study} ppo {key}")
+        rerun = stability(study)["ppo"]
+        for key in rerun:  # the first rounds' files have no first_solve column
+            np.testing.assert_array_equal(rerun[key], stability()["ppo"][key], err_msg=f"{study} ppo {key}")
 
 
 def test_verified_acceptance_changed_no_seeds_curve():
