@@ -62,6 +62,13 @@ def phase_keys(key):
     return jax.random.split(k_first)[1], k_verify, k_critic
 
 
+def gbest_weights(result, params):
+    """The phase's gbest in parameter units: its search positions are in units of each layer's scale
+    (`swarm.scale=layer`, the default), those of the actor the phase started from; powers of two, so
+    exact. The tests here run the TINY cartpole actor, whose weights are all swarmed."""
+    return result.swarm.gbest * hybrid.layer_units(hybrid.split_fixed(params["actor"])[0])
+
+
 LR = 1e-3  # the critic's learning rate handed to `phase` in these tests
 # for the tests whose checks read no critic: its episodes and steps are ~40% of a tiny cycle's
 # compile (the critic's own tests keep them)
@@ -228,7 +235,7 @@ def test_after_a_phase_the_actor_is_gbest_and_no_worse_than_particle_0():
     cfg, env, init, phase = make_phase(["swarm.critic_update=false"])
     state = init(jax.random.PRNGKey(0))
     result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, jax.random.PRNGKey(1), LR)
-    np.testing.assert_array_equal(ravel_pytree(result.params["actor"])[0], result.swarm.gbest)
+    np.testing.assert_array_equal(ravel_pytree(result.params["actor"])[0], gbest_weights(result, state.ppo.params))
     assert float(result.swarm.gbest_fitness) <= float(result.history["particle0_fitness"][0])
     metrics = result.metrics
     assert float(metrics["swarm_best_return"]) >= float(metrics["swarm_start_return"])
@@ -303,8 +310,8 @@ def test_the_critic_update_is_the_hand_computed_one_on_fresh_episodes_of_the_ado
     """The critic learns from `swarm.critic_episodes` fresh episodes of the actor the phase adopts,
     played with its sampling policy (replayed here from the phase's critic key), at the learning rate
     the phase is given; its Adam state is the phase's (`reset`: fresh each phase)."""
-    cfg, env, init, phase = make_phase(["swarm.iterations=4", "swarm.episodes=2", "max_episode_steps=100",
-                                        "swarm.critic_episodes=3", "swarm.critic_adam=reset",
+    cfg, env, init, phase = make_phase(["swarm.scale=absolute", "swarm.iterations=4", "swarm.episodes=2",
+                                        "max_episode_steps=100", "swarm.critic_episodes=3", "swarm.critic_adam=reset",
                                         f"swarm.accept={accept}", "swarm.accept_episodes=2"])
     state = init(jax.random.PRNGKey(1))
     # logits 30x a fresh actor's: sampled actions then follow the weights, so the adopted actor's
@@ -314,7 +321,9 @@ def test_the_critic_update_is_the_hand_computed_one_on_fresh_episodes_of_the_ado
     actor_params = {"params": {**actor_params["params"], out: jax.tree.map(lambda w: 30.0 * w,
                                                                          actor_params["params"][out])}}
     params = {**state.ppo.params, "actor": actor_params}
-    key = jax.random.PRNGKey(0)  # a phase whose gbest beats the PPO actor and (verified) is adopted
+    # a phase whose gbest beats the PPO actor and (verified) is adopted: in parameter units (the
+    # critic's data does not depend on the units; with layer units this key's phase keeps PPO's actor)
+    key = jax.random.PRNGKey(0)
     result = jax.jit(phase)(params, state.critic_opt_state, key, LR)
     _, _, k_critic = phase_keys(key)
     actor = networks.make_actor(env, cfg.network).clone(dot_general=networks.pairwise_dot)
@@ -394,13 +403,14 @@ def test_verified_acceptance_adopts_gbest_only_if_better_on_fresh_episodes():
         result = jax.jit(phase)(state.ppo.params, state.critic_opt_state, key, LR)
         _, k_verify, _ = phase_keys(key)
         unravel = ravel_pytree(state.ppo.params["actor"])[1]
-        r_gbest = make_evaluate(env, actor)(unravel(result.swarm.gbest), k_verify, 4).returns.mean()
+        gbest = gbest_weights(result, state.ppo.params)
+        r_gbest = make_evaluate(env, actor)(unravel(gbest), k_verify, 4).returns.mean()
         r_actor = make_evaluate(env, actor)(state.ppo.params["actor"], k_verify, 4).returns.mean()
         accepted = bool(r_gbest > r_actor)
         outcomes.add(accepted)
         assert float(result.metrics["swarm_accepted"]) == float(accepted)
         np.testing.assert_allclose(float(result.metrics["swarm_verified_gain"]), float(r_gbest - r_actor), atol=1e-4)
-        expected = result.swarm.gbest if accepted else ravel_pytree(state.ppo.params["actor"])[0]
+        expected = gbest if accepted else ravel_pytree(state.ppo.params["actor"])[0]
         np.testing.assert_array_equal(ravel_pytree(result.params["actor"])[0], expected)
         # the verification's episodes are counted: more than the search's alone
         assert int(result.metrics["env_steps_swarm_phase"]) > int(result.history["env_steps"].sum())
