@@ -1,7 +1,7 @@
 """Does it reproduce? The paper's Fig. 5 (CartPole) and Fig. 6 (inverted pendulum), 16 seeds, with intervals.
 
-    cd experiments && python reproduce.py --figure fig5       # cartpole, ~9 min on 2 cores
-    cd experiments && python reproduce.py --figure fig6       # inverted pendulum, ~37 min
+    cd experiments && python reproduce.py --figure fig5       # cartpole, ~4 min on 2 AVX-512 cores
+    cd experiments && python reproduce.py --figure fig6 --ablations ppo:same_steps   # inverted pendulum, ~13 min
     python reproduce.py --figure fig5 --ablations ""          # the three algorithms only
     python reproduce.py --figure fig5 --quick --out DIR       # tiny budgets: what the tests run
 

@@ -78,6 +78,23 @@ def versus_ppo(study: str, task: str, variant: str, column: str) -> str:
     return paired(x[ok], y[ok])
 
 
+def study_row(study: str, task: str, variant: str) -> str:
+    """A row of results.md's layer-unit table: real steps a phase, the training return at B (IQM over the
+    seeds with a number) and at PPO's seconds, each paired against PPO."""
+    x = swarm_study(study)[task, variant]
+    at_b, seconds = x["return_at_1.0B"], x["return_at_ppo_seconds"]
+    ok = np.isfinite(at_b)
+    cells = [f"{stats.iqm(at_b[ok]):,.0f}" + (f" ({ok.sum()} seeds)" if ok.sum() < len(at_b) else "")
+             if ok.any() else "n/a", f"{stats.iqm(seconds):,.0f}"]
+    if variant != "ppo":
+        cells = [phase_steps(study, task, variant), cells[0],
+                 versus_ppo(study, task, variant, "return_at_1.0B") if ok.any() else "n/a", cells[1],
+                 versus_ppo(study, task, variant, "return_at_ppo_seconds")]
+    else:
+        cells = ["", cells[0], "", cells[1], ""]
+    return f"| {task} | {variant} | " + " | ".join(cells) + " |"
+
+
 def phase_steps(study: str, task: str, variant: str) -> str:
     """A swarm study's "real steps per phase" cell for (task, variant), from its table.md (the
     per-seed file has no phase column)."""
@@ -664,6 +681,10 @@ def vs_ppo(data, column: str, fewer: bool = False) -> str:
 
 # (id, doc, the text it must hold, recomputed).
 CLAIMS = [
+    *((f"swarm_study_layer: {task} {variant}", "docs/results.md",
+       functools.partial(study_row, "swarm_study_layer", task, variant))
+      for task in ("cartpole", "inverted_pendulum", "gymnax/Pendulum-v1", "gymnax/Acrobot-v1",
+                   "gymnax/MountainCarContinuous-v0") for variant in ("ppo", "ahpso", "ahpso_layer")),
     *((f"fig5: the table's {run} row", "docs/results.md", functools.partial(figure_row, fig5, run, 475, False))
       for run in ("ppo", "ahpso_ppo", "ahpso_ppo:pso", "ahpso_ppo:no_critic", "ahpso_ppo:verified", "ppo:same_steps",
                   "ddpg")),
