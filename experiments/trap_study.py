@@ -99,10 +99,10 @@ from trap_ppo import HOLD, QUICK, SETTINGS, THRESHOLD, rows_of_curves
 TASK = SETTINGS["mcc_gymnax_blines"][0]
 BUDGET = 1_000_000  # real env steps (PPO's and the phase's) within which a seed must solve
 NORM = ["ppo.normalize_obs=true", "ppo.normalize_obs_preserve=true"]
-# fresh actors move in parameter units (swarm.scale=absolute): a fresh output layer's scale is ~0.01, so its
-# layer units barely move it (explore_layer)
-EXPLORE = NORM + ["algo=ahpso_ppo", "swarm.scale=absolute", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1",
-                  "swarm.stop_at_return=90", "swarm.actor_hold=50"]
+# a phase from fresh actors, in parameter units (swarm.scale=absolute): a fresh output layer's scale is ~0.01,
+# so its layer units barely move it (explore_layer)
+FRESH = ["algo=ahpso_ppo", "swarm.scale=absolute", "swarm.start=fresh"]
+EXPLORE = NORM + FRESH + ["swarm.interval=1", "swarm.max_phases=1", "swarm.stop_at_return=90", "swarm.actor_hold=50"]
 SWARM_ALONE_HOLD = 10_000  # more PPO iterations than the run has: PPO never moves the adopted actor
 VARIANTS = {
     "ppo": ["algo=ppo"],
@@ -120,7 +120,7 @@ VARIANTS = {
     "explore_layer": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer"],
     "explore_layer_1": EXPLORE + ["swarm.iterations=40", "swarm.scale=layer", "swarm.v_max=1", "swarm.sigma=1"],
 }
-DEEPSEA_EXPLORE = ["algo=ahpso_ppo", "swarm.scale=absolute", "swarm.start=fresh", "swarm.start_gain=100", "swarm.interval=1",
+DEEPSEA_EXPLORE = FRESH + ["swarm.start_gain=100", "swarm.interval=1",
                    "swarm.max_phases=1", "swarm.iterations=200", "swarm.stop_at_return=0.9", "swarm.progress_weight=1",
                    "swarm.adopt_gain=30", "swarm.actor_hold=50"]
 DEEPSEA_VARIANTS = {
@@ -135,7 +135,7 @@ DEEPSEA_VARIANTS = {
     "explore_lr1e-4": DEEPSEA_EXPLORE + ["ppo.lr=1e-4"],
     "explore_ent05": DEEPSEA_EXPLORE + ["ppo.ent_coef=0.05"],
 }
-MC_EXPLORE = ["algo=ahpso_ppo", "swarm.scale=absolute", "swarm.start=fresh", "swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
+MC_EXPLORE = FRESH + ["swarm.interval=1", "swarm.max_phases=1", "swarm.iterations=40",
               "swarm.stop_at_return=-110", "swarm.progress_weight=10", "swarm.adopt_gain=10", "swarm.actor_hold=50"]
 PRESERVE = "ppo.normalize_obs_preserve=true"
 MC_VARIANTS = {

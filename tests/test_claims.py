@@ -82,16 +82,15 @@ def study_row(study: str, task: str, variant: str) -> str:
     """A row of results.md's layer-unit table: real steps a phase, the training return at B (IQM over the
     seeds with a number) and at PPO's seconds, each paired against PPO."""
     x = swarm_study(study)[task, variant]
-    at_b, seconds = x["return_at_1.0B"], x["return_at_ppo_seconds"]
+    at_b = x["return_at_1.0B"]
     ok = np.isfinite(at_b)
-    cells = [f"{stats.iqm(at_b[ok]):,.0f}" + (f" ({ok.sum()} seeds)" if ok.sum() < len(at_b) else "")
-             if ok.any() else "n/a", f"{stats.iqm(seconds):,.0f}"]
-    if variant != "ppo":
-        cells = [phase_steps(study, task, variant), cells[0],
-                 versus_ppo(study, task, variant, "return_at_1.0B") if ok.any() else "n/a", cells[1],
-                 versus_ppo(study, task, variant, "return_at_ppo_seconds")]
-    else:
-        cells = ["", cells[0], "", cells[1], ""]
+    ppo = variant == "ppo"
+    cells = ["" if ppo else phase_steps(study, task, variant),
+             (f"{stats.iqm(at_b[ok]):,.0f}" + (f" ({ok.sum()} seeds)" if ok.sum() < len(at_b) else "")) if ok.any()
+             else "n/a",
+             "" if ppo else versus_ppo(study, task, variant, "return_at_1.0B") if ok.any() else "n/a",
+             f"{stats.iqm(x['return_at_ppo_seconds']):,.0f}",
+             "" if ppo else versus_ppo(study, task, variant, "return_at_ppo_seconds")]
     return f"| {task} | {variant} | " + " | ".join(cells) + " |"
 
 
