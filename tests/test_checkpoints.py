@@ -142,6 +142,7 @@ def test_kill_9_and_resume_equals_uninterrupted(work, reference, algo):
     assert "resuming" in result.stderr
     assert "resume: removed 99999.orbax-checkpoint-tmp" in result.stderr and not unfinished.exists()
     assert "absl" not in result.stderr, result.stderr  # orbax's own lines read as errors
+    assert "compile_cache" not in result.stderr, result.stderr  # its stored programs load
     assert_same_result(run, reference(algo))
     steps = [s for s, _ in read_scalars(run)["train/return"]]
     assert steps == sorted(set(steps))  # the purge hides what was logged after the checkpoint

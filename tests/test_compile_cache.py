@@ -117,12 +117,13 @@ def test_a_program_from_jaxs_persistent_cache_is_not_stored(tmp_path):
 def test_a_second_run_of_a_config_loads_its_programs_and_gives_the_same_metrics(tmp_path):
     """The CLI end to end, in a cache of its own: the first run compiles and stores its three
     programs, the second loads them (in well under the first's compile time) and writes the same
-    metrics.csv but for the wall times."""
+    metrics.csv but for the wall times. PPO's programs, a third of the hybrid's compile: the
+    hybrid's stored programs are loaded by test_checkpoints.py's kill -9 resume."""
     from conftest import cli_env
 
     env = {k: v for k, v in cli_env().items() if not k.startswith("JAX_")}
-    args = ["algo=ahpso_ppo", "env=cartpole", "total_timesteps=5120", "swarm.iterations=2", "swarm.num_particles=4",
-            "eval_episodes=2", "progress=false", f"compile_cache={tmp_path / 'cache'}"]
+    args = ["algo=ppo", "env=cartpole", "total_timesteps=5120", "eval_episodes=2", "progress=false",
+            f"compile_cache={tmp_path / 'cache'}"]
     runs = []
     for name in ("first", "second"):
         result = subprocess.run([sys.executable, "-m", "ahpso_jax.train", *args, f"run_dir={name}"], cwd=tmp_path,

@@ -106,10 +106,12 @@ def test_cartpole_mjx_trains_as_one_program():
     assert ((np.asarray(final) >= 0) & (np.asarray(final) <= 50)).all()
 
 
-@pytest.mark.parametrize("name, algo", [("gymnax/Acrobot-v1", "ahpso_ppo"), ("gymnax/Pendulum-v1", "ddpg")])
+@pytest.mark.parametrize("name, algo", [("gymnax/MountainCar-v0", "ahpso_ppo"), ("gymnax/Pendulum-v1", "ddpg")])
 @pytest.mark.slow
 def test_gymnax_envs_train_as_one_program(name, algo):
-    """A Discrete and a Box action space (PPO on gymnax: test_learning.py's Acrobot)."""
+    """A Discrete and a Box action space (PPO on gymnax: test_learning.py's Acrobot). The hybrid
+    plays the env's step in four episode loops: MountainCar's compiles in 70% of Acrobot's
+    four-stage integrator's CPU time."""
     cfg = config.load([f"algo={algo}", f"env={name}", "total_timesteps=2048", "ppo.num_envs=8", "ppo.num_steps=16",
                        "ppo.num_minibatches=4", "eval_episodes=2", "max_episode_steps=40", "num_seeds=2", "swarm.interval=2",
                        "swarm.iterations=2", "swarm.num_particles=4", "ddpg.warmup_steps=256", "ddpg.num_envs=8"])
