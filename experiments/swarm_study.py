@@ -10,8 +10,9 @@ Each task trains with its shipped defaults (`ahpso_jax/configs/`), every variant
 particles x 20 iterations every 5 PPO iterations) with the swarm in parameter units
 (`swarm.scale=absolute`, as the committed studies ran them) and as shipped (`ahpso_layer`: layer
 units), and cheaper swarms built from the budget keys (`swarm.num_particles`, `iterations`,
-`interval`, `patience`, `skip_above`) and `swarm.reuse`, in parameter units (`lean_layer`: `lean`
-in layer units).
+`interval`, `patience`, `skip_above`) and `swarm.reuse`, in parameter units (the `_layer` variants:
+the same in layer units; the control, `reuse_no_search`, never moves its particles, so it has no
+units).
 
 The budget B is PPO's own run (the task's `total_timesteps`), in *real* env steps, the swarm's
 included: PPO's whole run, its `total_timesteps` rounded down to whole iterations. A hybrid run is
@@ -75,6 +76,8 @@ VARIANTS = {
                                                       "PPO's next batch"),
     "lean_while_below": (LEAN + ["swarm.skip_above={threshold}"], "lean, phases only in cycles whose mean "
                                                                   "training return is below the threshold"),
+    "lean_reuse_layer": (LEAN_LAYER + ["swarm.reuse=ppo_batch"], "lean_reuse in layer units"),
+    "lean_while_below_layer": (LEAN_LAYER + ["swarm.skip_above={threshold}"], "lean_while_below in layer units"),
     # the control for lean_reuse: the same fresh episodes reused, no search. All particles start on the
     # PPO actor (init_scale 0) and the phase stops after its start evaluation (any return >= -1e9), so
     # gbest is the PPO actor; the phase costs 5 greedy episodes beside the 4 reused ones.
