@@ -94,6 +94,45 @@ def study_row(study: str, task: str, variant: str) -> str:
     return f"| {task} | {variant} | " + " | ".join(cells) + " |"
 
 
+def search_versus_control(study: str) -> str:
+    """results.md's sentence on a study's `lean_reuse_layer` paired against the control (the same phase
+    with no search) at B, task by task."""
+    names = {"cartpole": "cartpole", "inverted_pendulum": "the pendulum", "gymnax/Pendulum-v1": "Pendulum-v1",
+             "gymnax/Acrobot-v1": "Acrobot-v1", "gymnax/MountainCarContinuous-v0": "MountainCarContinuous-v0"}
+    cells = []
+    for task, name in names.items():
+        x = swarm_study(study)[task, "lean_reuse_layer"]["return_at_1.0B"]
+        y = swarm_study(study)[task, "reuse_no_search"]["return_at_1.0B"]
+        ok = np.isfinite(x) & np.isfinite(y)
+        cells.append(f"{paired(x[ok], y[ok])} on {name}")
+    return ", ".join(cells[:-1]) + " and " + cells[-1]
+
+
+def reuse_units_cost() -> str:
+    """results.md's comparison of lean_reuse's real steps a phase in layer and in parameter units (the
+    8-seed screens: the exact-stop rerun for cartpole and the pendulum, the first screen for the rest)."""
+    def steps(study, task, variant):
+        return int(phase_steps(study, task, variant).replace(",", ""))
+
+    def pair(task, before):
+        return steps("swarm_study_reuse_layer", task, "lean_reuse_layer"), steps(before, task, "lean_reuse")
+
+    (c, c0), (p, p0) = pair("cartpole", "swarm_study_exact_stop"), pair("inverted_pendulum", "swarm_study_exact_stop")
+    (v, v0), (a, a0) = pair("gymnax/Pendulum-v1", "swarm_study"), pair("gymnax/Acrobot-v1", "swarm_study")
+    m, m0 = pair("gymnax/MountainCarContinuous-v0", "swarm_study")
+    return (f"`lean_reuse` spends {c:,} real steps a phase on cartpole against {c0:,}, {p:,} against {p0:,} on the "
+            f"pendulum and {v:,} against {v0:,} on Pendulum-v1; on Acrobot-v1 {100 * a / a0 - 100:.0f}% more "
+            f"({a:,} against {a0:,}) and on MountainCarContinuous-v0 {100 * m / m0 - 100:.0f}% more ({m:,} against {m0:,})")
+
+
+def seeds_at_b(study: str, task: str, variant: str) -> str:
+    """"k of n" seeds with a return at B; the doc adds that every seed holds the task's 500 at B/2."""
+    x = swarm_study(study)[task, variant]
+    assert (x["return_at_0.5B"] == 500).all(), "results.md: all hold 500 at B/2"
+    ok = np.isfinite(x["return_at_1.0B"])
+    return f"has a return at B on {ok.sum()} of {len(ok)} seeds"
+
+
 def phase_steps(study: str, task: str, variant: str) -> str:
     """A swarm study's "real steps per phase" cell for (task, variant), from its table.md (the
     per-seed file has no phase column)."""
@@ -688,6 +727,16 @@ CLAIMS = [
        functools.partial(study_row, "swarm_study_lean_layer", task, variant))
       for task in ("cartpole", "inverted_pendulum", "gymnax/Pendulum-v1", "gymnax/Acrobot-v1",
                    "gymnax/MountainCarContinuous-v0") for variant in ("ppo", "lean", "lean_layer")),
+    *((f"swarm_study_reuse_layer: {task} {variant}", "docs/results.md",
+       functools.partial(study_row, "swarm_study_reuse_layer", task, variant))
+      for task in ("cartpole", "inverted_pendulum", "gymnax/Pendulum-v1", "gymnax/Acrobot-v1",
+                   "gymnax/MountainCarContinuous-v0")
+      for variant in ("ppo", "lean_reuse_layer", "lean_while_below_layer", "reuse_no_search")),
+    ("swarm_study_reuse_layer: the search against the control", "docs/results.md",
+     functools.partial(search_versus_control, "swarm_study_reuse_layer")),
+    ("swarm_study_reuse_layer: lean_reuse's phase cost in both units", "docs/results.md", reuse_units_cost),
+    ("swarm_study_reuse_layer: the pendulum's lean_while_below_layer at B", "docs/results.md",
+     functools.partial(seeds_at_b, "swarm_study_reuse_layer", "inverted_pendulum", "lean_while_below_layer")),
     *((f"fig5: the table's {run} row", "docs/results.md", functools.partial(figure_row, fig5, run, 475, False))
       for run in ("ppo", "ahpso_ppo", "ahpso_ppo:pso", "ahpso_ppo:no_critic", "ahpso_ppo:verified", "ppo:same_steps",
                   "ddpg")),
