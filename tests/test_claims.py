@@ -71,9 +71,13 @@ def swarm_study(study: str):
     return table(RESULTS / study / "per_seed.csv", key=("task", "variant"))
 
 
-def versus_ppo(study: str, task: str, variant: str, column: str) -> str:
-    """P(variant > PPO) [CI] of a swarm study's column, on the seeds where both have a number."""
-    x, y = swarm_study(study)[task, variant][column], swarm_study(study)[task, "ppo"][column]
+# the swarm study's five tasks, in its order
+SWARM_TASKS = ("cartpole", "inverted_pendulum", "gymnax/Pendulum-v1", "gymnax/Acrobot-v1", "gymnax/MountainCarContinuous-v0")
+
+
+def versus_ppo(study: str, task: str, variant: str, column: str, baseline: str = "ppo") -> str:
+    """P(variant > baseline, PPO unless named) [CI] of a swarm study's column, on the seeds where both have a number."""
+    x, y = swarm_study(study)[task, variant][column], swarm_study(study)[task, baseline][column]
     ok = np.isfinite(x) & np.isfinite(y)
     return paired(x[ok], y[ok])
 
@@ -97,14 +101,9 @@ def study_row(study: str, task: str, variant: str) -> str:
 def search_versus_control(study: str) -> str:
     """results.md's sentence on a study's `lean_reuse_layer` paired against the control (the same phase
     with no search) at B, task by task."""
-    names = {"cartpole": "cartpole", "inverted_pendulum": "the pendulum", "gymnax/Pendulum-v1": "Pendulum-v1",
-             "gymnax/Acrobot-v1": "Acrobot-v1", "gymnax/MountainCarContinuous-v0": "MountainCarContinuous-v0"}
-    cells = []
-    for task, name in names.items():
-        x = swarm_study(study)[task, "lean_reuse_layer"]["return_at_1.0B"]
-        y = swarm_study(study)[task, "reuse_no_search"]["return_at_1.0B"]
-        ok = np.isfinite(x) & np.isfinite(y)
-        cells.append(f"{paired(x[ok], y[ok])} on {name}")
+    names = {"inverted_pendulum": "the pendulum"}  # as the doc names it; the rest by their ids, less "gymnax/"
+    cells = [f"{versus_ppo(study, task, 'lean_reuse_layer', 'return_at_1.0B', baseline='reuse_no_search')} on "
+             f"{names.get(task, task.removeprefix('gymnax/'))}" for task in SWARM_TASKS]
     return ", ".join(cells[:-1]) + " and " + cells[-1]
 
 
@@ -721,16 +720,13 @@ def vs_ppo(data, column: str, fewer: bool = False) -> str:
 CLAIMS = [
     *((f"swarm_study_layer: {task} {variant}", "docs/results.md",
        functools.partial(study_row, "swarm_study_layer", task, variant))
-      for task in ("cartpole", "inverted_pendulum", "gymnax/Pendulum-v1", "gymnax/Acrobot-v1",
-                   "gymnax/MountainCarContinuous-v0") for variant in ("ppo", "ahpso", "ahpso_layer")),
+      for task in SWARM_TASKS for variant in ("ppo", "ahpso", "ahpso_layer")),
     *((f"swarm_study_lean_layer: {task} {variant}", "docs/results.md",
        functools.partial(study_row, "swarm_study_lean_layer", task, variant))
-      for task in ("cartpole", "inverted_pendulum", "gymnax/Pendulum-v1", "gymnax/Acrobot-v1",
-                   "gymnax/MountainCarContinuous-v0") for variant in ("ppo", "lean", "lean_layer")),
+      for task in SWARM_TASKS for variant in ("ppo", "lean", "lean_layer")),
     *((f"swarm_study_reuse_layer: {task} {variant}", "docs/results.md",
        functools.partial(study_row, "swarm_study_reuse_layer", task, variant))
-      for task in ("cartpole", "inverted_pendulum", "gymnax/Pendulum-v1", "gymnax/Acrobot-v1",
-                   "gymnax/MountainCarContinuous-v0")
+      for task in SWARM_TASKS
       for variant in ("ppo", "lean_reuse_layer", "lean_while_below_layer", "reuse_no_search")),
     ("swarm_study_reuse_layer: the search against the control", "docs/results.md",
      functools.partial(search_versus_control, "swarm_study_reuse_layer")),
